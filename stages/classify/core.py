@@ -94,16 +94,8 @@ class WallSet:
         edge_offsets = np.zeros((k, 4))
         up = up_direction(planes)
         for row, index in enumerate(chosen):
-            plane = planes[index]
-            normal = np.asarray(plane.normal, np.float64)
-            normal = normal / math.sqrt(float(normal @ normal))
-            normals[row], offsets[row] = normal, float(plane.offset_m)
-            corners = np.asarray(plane.extent_m, np.float64)
-            polygon = None
-            if cfg.walls_full_height and plane.label == "wall" and abs(normal @ up) < 0.5:
-                polygon = _vertical_strip(corners, normal, up)
-            if polygon is None:
-                polygon = _extent_polygon(corners, normal)
+            normal, polygon = _plane_geometry(planes[index], up, cfg.walls_full_height)
+            normals[row], offsets[row] = normal, float(planes[index].offset_m)
             if polygon is None:
                 continue
             origin, axes, inward, offset = polygon
@@ -129,6 +121,37 @@ class WallSet:
 
     def __len__(self) -> int:
         return len(self.plane_index)
+
+
+_Polygon = tuple[npt.NDArray[np.float64], ...]
+_GEOMETRY: dict[tuple[int, int, bytes, bool], tuple[object, object, npt.NDArray[np.float64], _Polygon | None]] = {}
+"""Memo of _plane_geometry by the identity of a plane's normal and extent arrays (held in the value,
+so the ids stay theirs): a reused layout hands the same planes, re-masked, to every frame."""
+_GEOMETRY_MAX = 256
+
+
+def _plane_geometry(
+    plane: Plane, up: npt.NDArray[np.float64], walls_full_height: bool
+) -> tuple[npt.NDArray[np.float64], _Polygon | None]:
+    """A plane's unit normal and extent polygon (origin, axes, inward edge normals, offsets): a
+    vertical wall's full-height strip (walls_full_height) or its inliers' rectangle; None if
+    degenerate."""
+    key = (id(plane.normal), id(plane.extent_m), up.tobytes(), walls_full_height and plane.label == "wall")
+    hit = _GEOMETRY.get(key)
+    if hit is not None:
+        return hit[2], hit[3]
+    normal = np.asarray(plane.normal, np.float64)
+    normal = normal / math.sqrt(float(normal @ normal))
+    corners = np.asarray(plane.extent_m, np.float64)
+    polygon = None
+    if key[3] and abs(normal @ up) < 0.5:
+        polygon = _vertical_strip(corners, normal, up)
+    if polygon is None:
+        polygon = _extent_polygon(corners, normal)
+    if len(_GEOMETRY) >= _GEOMETRY_MAX:
+        _GEOMETRY.clear()
+    _GEOMETRY[key] = (plane.normal, plane.extent_m, normal, polygon)
+    return normal, polygon
 
 
 def up_direction(planes: tuple[Plane, ...]) -> npt.NDArray[np.float64]:
@@ -377,18 +400,22 @@ def planes_in_boxes(
                   and p.mask is not None and p.mask.shape == shape]
     if not candidates:
         return frozenset()
-    inside = np.zeros(shape, bool)  # HxW
-    for box in np.asarray(boxes, np.float64).reshape(-1, 4):
-        window = registration.depth_box(box, NOMINAL_DEPTH_M)
-        if window is not None:
-            inside[window[0]:window[1], window[2]:window[3]] = True
-    if not inside.any():
+    windows = [w for w in (registration.depth_box(box, NOMINAL_DEPTH_M)
+                           for box in np.asarray(boxes, np.float64).reshape(-1, 4))
+               if w is not None]
+    if not windows:
         return frozenset()
+    # the union of the windows, within their bounding rectangle (boxes cover a small part of the image)
+    r0, r1 = min(w[0] for w in windows), max(w[1] for w in windows)
+    c0, c1 = min(w[2] for w in windows), max(w[3] for w in windows)
+    inside = np.zeros((r1 - r0, c1 - c0), bool)  # hxw
+    for w in windows:
+        inside[w[0] - r0:w[1] - r0, w[2] - c0:w[3] - c0] = True
     dropped = set()
     for i in candidates:
         mask = planes[i].mask
-        total = int(mask.sum())
-        if total and int((mask & inside).sum()) >= cfg.max_wall_in_boxes_fraction * total:
+        total = np.count_nonzero(mask)
+        if total and np.count_nonzero(mask[r0:r1, c0:c1] & inside) >= cfg.max_wall_in_boxes_fraction * total:
             dropped.add(i)
     return frozenset(dropped)
 

@@ -172,6 +172,7 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
 
     warm_up()
     fitted: tuple[Plane, ...] | None = None  # planes of the last segmented layout
+    last: tuple[npt.NDArray[np.uint8], tuple[Plane, ...]] | None = None  # the last frame's labels, planes
     for frame in frames:
         if frame.depth_mm is None or frame.layout is None:
             yield frame
@@ -182,21 +183,26 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
         if labels.shape != frame.depth_mm.shape:
             height, width = frame.depth_mm.shape
             labels = cv2.resize(labels, (width, height), interpolation=cv2.INTER_NEAREST)
-        if cfg.reuse and frame.layout_reused and fitted is not None:
-            planes = tuple(_cut_to_layout(plane, labels) for plane in fitted)
+        if cfg.reuse and frame.layout_reused and last is not None and np.array_equal(labels, last[0]):
+            planes = last[1]  # nobody moved in front of the layout: the very same planes
+        elif cfg.reuse and frame.layout_reused and fitted is not None:
+            class_masks = [labels == class_index + 1 for class_index in range(len(LAYOUT_CLASSES))]  # 3xHxW
+            planes = tuple(_cut_to_layout(plane, class_masks) for plane in fitted)
         else:
             points_m = depth_to_points_m(frame.depth_mm, frame.depth_intrinsics)  # HxWx3
             found: list[Plane] = []
             for class_index, name in enumerate(LAYOUT_CLASSES):
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             planes = fitted = tuple(found)
+        last = (labels, planes)
         ms = (time.perf_counter() - start) * 1e3
         yield replace(frame, planes=planes, timings_ms={**frame.timings_ms, "planes": ms})
 
 
-def _cut_to_layout(plane: Plane, labels: npt.NDArray[np.uint8]) -> Plane:
-    """A reused plane whose mask keeps only the pixels the current layout still gives its class."""
-    mask = plane.mask & (labels == LAYOUT_CLASSES.index(plane.label) + 1)  # HxW
+def _cut_to_layout(plane: Plane, class_masks: list[npt.NDArray[np.bool_]]) -> Plane:
+    """A reused plane whose mask keeps only the pixels the current layout still gives its class
+    (class_masks: per LAYOUT_CLASSES entry, the (H, W) pixels labelled so)."""
+    mask = plane.mask & class_masks[LAYOUT_CLASSES.index(plane.label)]  # HxW
     return replace(plane, mask=mask, pixels=int(np.count_nonzero(mask)))
 
 
