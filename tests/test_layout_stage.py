@@ -159,7 +159,7 @@ def test_the_frozen_net_gives_the_eager_outputs():
         model.net.wall.head_fine.weight.normal_(0, 1)
     depth = noisy(random_room(np.random.default_rng(3)), 3)
     first = model.predict(depth)  # eager
-    for _ in range(LayoutModel.FREEZE_AFTER + 1):
+    for _ in range(model.freeze_after + 1):
         later = model.predict(depth)
     assert len(model._frozen) == 1  # traced and frozen by now
     np.testing.assert_allclose(later, first, atol=1e-5)

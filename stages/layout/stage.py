@@ -86,6 +86,7 @@ class LayoutModel:
         device: Device = "cpu",
         threads: int | None = 1,
         info: dict[str, object] | None = None,
+        freeze_after: int = 3,
     ) -> None:
         if device == "cuda" and not torch.cuda.is_available():
             raise RuntimeError("layout device 'cuda' was asked for but torch sees no CUDA device")
@@ -99,14 +100,17 @@ class LayoutModel:
             # channels_last is the fast path of oneDNN's small convs (about 2x here).
             self.net = self.net.to(memory_format=torch.channels_last)
         # Per input shape, a traced and frozen copy of the net (same outputs, ~25% less CPU: the
-        # per-op overhead dominates a net this small); built at the FREEZE_AFTER-th call with that
-        # shape, so that a one-frame command does not pay the tracing (seconds).
+        # per-op overhead dominates a net this small); built at the freeze_after-th call with that
+        # shape, so that a one-frame command does not pay the tracing (seconds); the pipe (from_config)
+        # traces at its first call, so that the one-time cost (~1 s, ~60 MiB) comes before a recording's
+        # steady state instead of in the middle of it.
+        self.freeze_after = freeze_after
         self._frozen: dict[tuple[int, ...], torch.nn.Module] = {}
         self._calls: dict[tuple[int, ...], int] = {}
 
     @staticmethod
     def load(
-        path: str | Path | None = None, device: Device = "cpu", threads: int | None = 1
+        path: str | Path | None = None, device: Device = "cpu", threads: int | None = 1, freeze_after: int = 3
     ) -> LayoutModel:
         """Weights written by `save_weights` (train-layout); None = the shipped two-stage ones."""
         path = Path(path) if path is not None else DEFAULT_WEIGHTS
@@ -118,11 +122,11 @@ class LayoutModel:
         net_config = NetConfig.from_dict(blob["config"])
         net = build_net(net_config)
         net.load_state_dict(blob["state_dict"])
-        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})))
+        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})), freeze_after)
 
     @staticmethod
     def from_config(cfg: LayoutConfig) -> LayoutModel:
-        return LayoutModel.load(cfg.weights, cfg.device, cfg.threads)
+        return LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1)
 
     def predict_working(
         self, depth_mm: npt.NDArray[np.integer], intrinsics: Intrinsics | None = None
@@ -139,12 +143,10 @@ class LayoutModel:
         with torch.inference_mode():
             return torch.sigmoid(net(features))
 
-    FREEZE_AFTER = 3
-
     def _frozen_for(self, features: torch.Tensor) -> torch.nn.Module:
         key = tuple(features.shape)
         self._calls[key] = self._calls.get(key, 0) + 1
-        if key not in self._frozen and self._calls[key] < self.FREEZE_AFTER:
+        if key not in self._frozen and self._calls[key] < self.freeze_after:
             return self.net
         if key not in self._frozen:
             import warnings
