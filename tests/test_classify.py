@@ -24,7 +24,7 @@ from stages.classify import (
     reference_point,
 )
 from stages.classify.scenes import (
-    Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
+    Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
 )
 
 CFG = ClassifyConfig()
@@ -92,6 +92,47 @@ def test_person_beyond_an_open_doors_plane_is_real_by_the_extent_rule() -> None:
     v = verdicts_of(scene)
     assert v.verdict == ("real",) and v.verdict_infinite == ("reflected",)
     assert v.margin_m[0] == pytest.approx(4.0 - 2.35, abs=0.01)  # the back wall decides
+
+
+def floor_y(y_m: float, x_range: tuple[float, float], z_range: tuple[float, float]) -> Quad:
+    """A floor at height y_m below the camera (y down), facing up."""
+    (x0, x1), (z0, z1) = x_range, z_range
+    return Quad(((x0 + x1) / 2, y_m, (z0 + z1) / 2), (1, 0, 0), (0, 0, 1), (x1 - x0) / 2, (z1 - z0) / 2, "floor")
+
+
+def wall_with_hole(z_m: float, hole_x: tuple[float, float], hole_y: tuple[float, float]) -> list[Quad]:
+    """A wall at z_m from y -1.5 down to the floor at y 1.2, with a rectangular hole."""
+    (x0, x1), (y0, y1) = hole_x, hole_y
+    quads = [wall_z(z_m, (-4.0, x0), (-1.5, 1.2)), wall_z(z_m, (x1, 4.0), (-1.5, 1.2)),
+             wall_z(z_m, (x0, x1), (-1.5, y0))]
+    if y1 < 1.2:
+        quads.append(wall_z(z_m, (x0, x1), (y1, 1.2)))
+    return quads
+
+
+def test_person_seen_through_a_doorway_stands_on_the_rooms_floor_and_is_real() -> None:
+    # back wall at z 4 with a doorway (x -1.4..-0.4, floor to y -0.9); the floor (1.2 m below the
+    # camera) runs on into the next room, where a person stands at z 5. The wall's full-height
+    # extent covers the doorway, so only the opening check tells the door from a mirror: the
+    # person's feet, the floor beyond the door and the floor of the room are one surface.
+    wall = wall_with_hole(4.0, (-1.4, -0.4), (-0.9, 1.2))
+    quads = [*wall, floor_y(1.2, (-4.0, 4.0), (0.5, 8.0)), wall_z(8.0, (-6.0, 6.0), (-3.0, 3.0), "other")]
+    scene = build_scene(quads, [list(range(len(wall)))], [(-0.9, 0.35, 5.0)])  # feet on the floor
+    v = verdicts_of(scene)
+    assert v.verdict == ("real",) and v.verdict_infinite == ("reflected",)
+    assert v.margin_m[0] < -0.8 and v.plane_index[0] == 0  # still says which wall it is behind
+    unchecked = verdicts_of(scene, dataclasses.replace(CFG, opening_check=False))
+    assert unchecked.verdict == ("reflected",)
+
+
+def test_reflection_in_a_mirror_above_the_floor_stays_reflected_with_the_opening_check() -> None:
+    # the same wall with a mirror (bottom 0.3 m above the floor): the reflected person stands on the
+    # reflected floor, which meets the wall below the mirror only across the mirror's edge, a jump
+    wall = wall_with_hole(4.0, (-1.4, -0.4), (-0.9, 0.9))
+    quads = [*wall, floor_y(1.2, (-4.0, 4.0), (0.5, 8.0)), wall_z(8.0, (-6.0, 6.0), (-3.0, 3.0), "other")]
+    scene = build_scene(quads, [list(range(len(wall)))], [(-0.9, 0.35, 5.0)])
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.margin_m[0] < -0.8
 
 
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:

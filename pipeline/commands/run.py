@@ -31,6 +31,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rule", default="extent", choices=["extent", "infinite"],
                    help="extent: only wall planes the line of sight crosses within their extent count "
                         "(default); infinite: the paper's rule, every wall plane infinite")
+    p.add_argument("--no-opening-check", action="store_true",
+                   help="extent rule: keep 'reflected' for people whose floor continues into the room "
+                        "(seen through a door), see ClassifyConfig.opening_check")
     p.add_argument("--smooth-window", type=int, default=0,
                    help="smooth verdicts along each track over this many frames (majority); 0: off")
     p.add_argument("--rerun", default="save", help="save (DIR/<recording>.rrd) | spawn | connect[=URL] | off")
@@ -79,7 +82,8 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
         layout = LayoutConfig(weights=str(args.layout_weights) if args.layout_weights else None, device=args.device,
                               reuse=not args.no_layout_reuse)
         planes = PlanesConfig()
-        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window)
+        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
+                                  opening_check=not args.no_opening_check)
     rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,
                           rerun=rerun, threads=args.threads)

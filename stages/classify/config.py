@@ -63,6 +63,20 @@ class ClassifyConfig:
     for this frame (walls and plane-pixel exclusion). A reused layout keeps its wall labels where
     the segmented frame had no depth (a door, a far hall) and a person now stands; the planes
     stage then fits "walls" to torsos. 0: off."""
+    opening_check: bool = True
+    """Extent rule: a person behind a wall is `real` after all when their surface continues without a
+    depth jump (body, feet, the floor they stand on) to the camera's side of that wall: they are seen
+    through an opening (an open door, a passage), not in a mirror, whose edge is a depth jump
+    (`margin_m` and `plane` still say how far behind which wall). The paper's rule has no such test."""
+    opening_step_fraction: float = 0.01
+    """Opening check: neighbouring depth pixels belong to one surface when their depths differ by at
+    most this fraction of the depth plus opening_step_floor_m (a floor seen at 4.5 m from 2 m up
+    changes ~3 cm per pixel row; a mirror's edge jumps by tens of cm)."""
+    opening_step_floor_m: float = 0.01
+    """See opening_step_fraction."""
+    opening_max_pixels: int = 40000
+    """Opening check: a walk that visits this many pixels without reaching the camera's side stops
+    (the verdict stands)."""
     min_support_fraction: float = 0.2
     """A box whose reference point rests on fewer depth pixels than this fraction of its area
     (at that depth) is checked against the layout as above."""

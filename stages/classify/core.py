@@ -22,7 +22,7 @@ import numpy.typing as npt
 from recordings.frame import LABEL_WALL, Plane, Verdict, Verdicts, labels_from_heatmaps
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
-from stages.classify.kernels import box_reference_point
+from stages.classify.kernels import box_reference_point, connects_in_front
 
 
 def sampled_min_points(cfg: ClassifyConfig, stride: int) -> int:
@@ -454,6 +454,31 @@ def _kernel_point(
     return point, int(n) * stride * stride
 
 
+def seen_through_opening(
+    depth_mm: npt.NDArray[np.uint16],
+    point_m: npt.NDArray[np.float64],
+    walls: WallSet,
+    row: int,
+    registration: Registration,
+    cfg: ClassifyConfig,
+) -> bool:
+    """Whether the surface of the person at point_m (behind wall `row`) continues without a depth
+    jump to the camera's side of that wall (cfg.opening_check): an opening, not a mirror."""
+    di = registration.depth_intrinsics
+    x, y, z = (float(v) for v in point_m)
+    if not z > 0:
+        return False
+    col, line = int(round(di.fx * x / z + di.cx)), int(round(di.fy * y / z + di.cy))
+    if not (0 <= line < di.height and 0 <= col < di.width):
+        return False
+    reached = connects_in_front(
+        depth_mm, registration.rays, walls.normals[row], float(walls.offsets_m[row]), line, col, 4, z,
+        cfg.mode_half_width_m, cfg.opening_step_fraction, cfg.opening_step_floor_m,
+        float(behind_margin_m(np.float64(z), cfg)), cfg.opening_max_pixels,
+    )
+    return bool(reached == 1)
+
+
 def classify_frame(
     depth_mm: npt.NDArray[np.uint16],
     boxes: npt.NDArray[np.floating],
@@ -536,6 +561,12 @@ def classify_frame(
         deciding[i] = judgement.deciding[row]
         if deciding[i] >= 0:
             plane_index[i] = walls.plane_index[deciding[i]]
+    if cfg.opening_check and cfg.rule == "extent":
+        for i in np.nonzero(deciding >= 0)[0]:
+            if verdict[i] == "reflected" and seen_through_opening(
+                depth_mm, points[i], walls, int(deciding[i]), registration, cfg
+            ):
+                verdict[i] = "real"
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
     reflected = np.array([v == "reflected" for v in verdict]) & known

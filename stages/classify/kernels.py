@@ -87,3 +87,55 @@ def box_reference_point(
         point[0], point[1], point[2] = np.median(mx), np.median(my), np.median(mz)
         return point, n
     return point, n
+
+
+@njit(cache=True, nogil=True)
+def connects_in_front(
+    depth_mm, rays, normal, offset_m, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m,
+    step_fraction, step_floor_m, front_m, max_pixels,
+):  # -> 1 reached the camera's side of the plane, 0 did not, -1 no seed pixel
+    """From a depth pixel near (seed_r, seed_c) within seed_tolerance_m of seed_z_m, walk 4-neighbours
+    whose depth differs by at most step_fraction * z + step_floor_m (one continuous surface: a body,
+    the floor it stands on) and report whether the walk reaches a pixel at least front_m on the
+    camera's side of the plane n.X + d = 0. A person beyond a door stands on a floor that continues
+    into the room; a mirror image is bounded by the mirror's edge, a depth jump. At most max_pixels
+    are visited (then 0: undecided, the verdict stands)."""
+    h, w = depth_mm.shape
+    best_r, best_c, best_d = -1, -1, 1 << 30
+    for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
+        for c in range(max(seed_c - seed_radius, 0), min(seed_c + seed_radius + 1, w)):
+            z = depth_mm[r, c] * 1e-3
+            if z > 0 and abs(z - seed_z_m) <= seed_tolerance_m:
+                d = (r - seed_r) * (r - seed_r) + (c - seed_c) * (c - seed_c)
+                if d < best_d:
+                    best_r, best_c, best_d = r, c, d
+    if best_r < 0:
+        return -1
+    visited = np.zeros((h, w), np.bool_)
+    queue = np.empty(max_pixels, np.int64)
+    queue[0] = best_r * w + best_c
+    visited[best_r, best_c] = True
+    head, tail = 0, 1
+    while head < tail:
+        index = queue[head]
+        head += 1
+        r, c = index // w, index % w
+        z = depth_mm[r, c] * 1e-3
+        step = step_fraction * z + step_floor_m
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if rr < 0 or rr >= h or cc < 0 or cc >= w or visited[rr, cc]:
+                continue
+            zn = depth_mm[rr, cc] * 1e-3
+            if zn <= 0 or abs(zn - z) > step:
+                continue
+            visited[rr, cc] = True
+            signed = (normal[0] * rays[rr, cc, 0] + normal[1] * rays[rr, cc, 1] + normal[2] * rays[rr, cc, 2]) * zn + offset_m
+            if signed >= front_m:
+                return 1
+            if tail >= max_pixels:
+                return 0
+            queue[tail] = rr * w + cc
+            tail += 1
+    return 0
