@@ -135,6 +135,28 @@ def test_reflection_in_a_mirror_above_the_floor_stays_reflected_with_the_opening
     assert v.verdict == ("reflected",) and v.margin_m[0] < -0.8
 
 
+def framed_mirror_scene(with_frame: bool) -> Scene:
+    """A room (back wall at z 6, floor 1.2 m below the camera); a free-standing mirror at z 2.5 seen
+    as its 5 cm frame around a hole (x -0.3..0.3, y -0.6..0.6) through which a person appears at z 4,
+    in front of the back wall: no wall plane is crossed, only the frame tells."""
+    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
+    frame = [wall_z(2.5, (-0.35, 0.35), (-0.65, -0.6), "other"), wall_z(2.5, (-0.35, 0.35), (0.6, 0.65), "other"),
+             wall_z(2.5, (-0.35, -0.3), (-0.6, 0.6), "other"), wall_z(2.5, (0.3, 0.35), (-0.6, 0.6), "other")]
+    return build_scene(room + (frame if with_frame else []), [[0]], [(0.0, 0.1, 4.0)])
+
+
+def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() -> None:
+    v = verdicts_of(framed_mirror_scene(with_frame=True))
+    assert v.verdict == ("reflected",) and v.verdict_infinite == ("real",)
+    assert v.plane_index[0] == -1 and v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.05)
+    assert verdicts_of(framed_mirror_scene(True), dataclasses.replace(CFG, framed_check=False)).verdict == ("real",)
+
+
+def test_the_same_person_standing_in_the_open_room_is_real() -> None:
+    v = verdicts_of(framed_mirror_scene(with_frame=False))  # the background is the room: no frame
+    assert v.verdict == ("real",) and v.plane_index[0] == 0
+
+
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:
     # arm 1: x -3..1, z 0..6 (the camera's); arm 2 opens to the right at its far end: x 1..5,
     # z 3..6. Arm 1's right wall x = 1 (z 0..3) is seen; a person in arm 2 at x 1.4, z 5.5 is

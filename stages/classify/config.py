@@ -77,6 +77,15 @@ class ClassifyConfig:
     opening_max_pixels: int = 40000
     """Opening check: a walk that visits this many pixels without reaching the camera's side stops
     (the verdict stands)."""
+    framed_check: bool = True
+    """Extent rule: a person judged `real` against the walls is `reflected` when the region seen
+    behind them is closed in on every side by a nearer surface: the walk from their pixels over
+    continuing or farther depth (never onto a nearer jump) stays under framed_max_fraction of the
+    image and meets nearer pixels at its top, bottom, left and right. That is a mirror's edge, on a
+    wardrobe or a stand as much as on a wall; a real person's background is the room, which leads
+    everywhere. Such a verdict has plane -1 and margin_m = the frame's mean depth minus the person's."""
+    framed_max_fraction: float = 0.25
+    """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
     min_support_fraction: float = 0.2
     """A box whose reference point rests on fewer depth pixels than this fraction of its area
     (at that depth) is checked against the layout as above."""

@@ -22,7 +22,7 @@ import numpy.typing as npt
 from recordings.frame import LABEL_WALL, Plane, Verdict, Verdicts, labels_from_heatmaps
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
-from stages.classify.kernels import box_reference_point, connects_in_front
+from stages.classify.kernels import box_reference_point, connects_in_front, framing
 
 
 def sampled_min_points(cfg: ClassifyConfig, stride: int) -> int:
@@ -454,6 +454,16 @@ def _kernel_point(
     return point, int(n) * stride * stride
 
 
+def _seed_pixel(point_m: npt.NDArray[np.float64], registration: Registration) -> tuple[int, int] | None:
+    """The depth pixel (row, col) a depth-frame point projects to; None if behind or outside."""
+    di = registration.depth_intrinsics
+    x, y, z = (float(v) for v in point_m)
+    if not z > 0:
+        return None
+    col, line = int(round(di.fx * x / z + di.cx)), int(round(di.fy * y / z + di.cy))
+    return (line, col) if 0 <= line < di.height and 0 <= col < di.width else None
+
+
 def seen_through_opening(
     depth_mm: npt.NDArray[np.uint16],
     point_m: npt.NDArray[np.float64],
@@ -464,19 +474,39 @@ def seen_through_opening(
 ) -> bool:
     """Whether the surface of the person at point_m (behind wall `row`) continues without a depth
     jump to the camera's side of that wall (cfg.opening_check): an opening, not a mirror."""
-    di = registration.depth_intrinsics
-    x, y, z = (float(v) for v in point_m)
-    if not z > 0:
+    seed = _seed_pixel(point_m, registration)
+    if seed is None:
         return False
-    col, line = int(round(di.fx * x / z + di.cx)), int(round(di.fy * y / z + di.cy))
-    if not (0 <= line < di.height and 0 <= col < di.width):
-        return False
+    z = float(point_m[2])
     reached = connects_in_front(
-        depth_mm, registration.rays, walls.normals[row], float(walls.offsets_m[row]), line, col, 4, z,
+        depth_mm, registration.rays, walls.normals[row], float(walls.offsets_m[row]), seed[0], seed[1], 4, z,
         cfg.mode_half_width_m, cfg.opening_step_fraction, cfg.opening_step_floor_m,
         float(behind_margin_m(np.float64(z), cfg)), cfg.opening_max_pixels,
     )
     return bool(reached == 1)
+
+
+def framed_margin_m(
+    depth_mm: npt.NDArray[np.uint16],
+    point_m: npt.NDArray[np.float64],
+    registration: Registration,
+    cfg: ClassifyConfig,
+) -> float | None:
+    """cfg.framed_check for one reference point: the frame's mean depth minus the person's when the
+    region behind them is closed in on all four sides by a nearer surface that stands in front of
+    them by more than the behind-the-wall margin; None otherwise."""
+    seed = _seed_pixel(point_m, registration)
+    if seed is None:
+        return None
+    z = float(point_m[2])
+    max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
+    status, nearer, border, sides, frame_z_m = framing(
+        depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
+        cfg.opening_step_floor_m, z - float(behind_margin_m(np.float64(z), cfg)), max_pixels,
+    )
+    if status != 1 or sides != 0b1111 or border * 10 > nearer:
+        return None
+    return float(frame_z_m) - z
 
 
 def classify_frame(
@@ -567,6 +597,12 @@ def classify_frame(
                 depth_mm, points[i], walls, int(deciding[i]), registration, cfg
             ):
                 verdict[i] = "real"
+    if cfg.framed_check and cfg.rule == "extent":
+        for i in np.nonzero(known)[0]:
+            if verdict[i] == "real":
+                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg)
+                if frame_margin_m is not None:
+                    verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
     reflected = np.array([v == "reflected" for v in verdict]) & known

@@ -139,3 +139,80 @@ def connects_in_front(
             queue[tail] = rr * w + cc
             tail += 1
     return 0
+
+
+@njit(cache=True, nogil=True)
+def framing(
+    depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
+    frame_z_m, max_pixels,
+):  # -> (status, nearer, border, sides, frame_z_m): status 1 bounded, 0 not (too big), -1 no seed
+    """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
+    seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
+    step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
+    nearer by more than the step, nor onto one without depth. A real person's background is the room,
+    which leads everywhere: the walk exceeds max_pixels. A mirror image is closed in by the mirror's
+    nearer edge (frame, wall, wardrobe door) on every side. Returns the number of blocked neighbours
+    nearer than frame_z_m (the frame: in front of the person), of steps off the image border, a 4-bit
+    mask of the region's sides (top, bottom, left, right band of its bounding box) that have such a
+    neighbour, and their mean depth."""
+    h, w = depth_mm.shape
+    best_r, best_c, best_d = -1, -1, 1 << 30
+    for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
+        for c in range(max(seed_c - seed_radius, 0), min(seed_c + seed_radius + 1, w)):
+            z = depth_mm[r, c] * 1e-3
+            if z > 0 and abs(z - seed_z_m) <= seed_tolerance_m:
+                d = (r - seed_r) * (r - seed_r) + (c - seed_c) * (c - seed_c)
+                if d < best_d:
+                    best_r, best_c, best_d = r, c, d
+    if best_r < 0:
+        return -1, 0, 0, 0, np.nan
+    visited = np.zeros((h, w), np.bool_)
+    queue = np.empty(max_pixels, np.int64)
+    near_r = np.empty(4 * max_pixels, np.int32)
+    near_c = np.empty(4 * max_pixels, np.int32)
+    queue[0] = best_r * w + best_c
+    visited[best_r, best_c] = True
+    head, tail, nearer, border, near_sum = 0, 1, 0, 0, 0.0
+    r_min, r_max, c_min, c_max = best_r, best_r, best_c, best_c
+    while head < tail:
+        index = queue[head]
+        head += 1
+        r, c = index // w, index % w
+        r_min, r_max, c_min, c_max = min(r_min, r), max(r_max, r), min(c_min, c), max(c_max, c)
+        z = depth_mm[r, c] * 1e-3
+        step = step_fraction * z + step_floor_m
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                border += 1
+                continue
+            if visited[rr, cc]:
+                continue
+            zn = depth_mm[rr, cc] * 1e-3
+            if zn <= 0:
+                continue
+            if zn < z - step:
+                if zn < frame_z_m:
+                    near_r[nearer], near_c[nearer] = rr, cc
+                    nearer += 1
+                    near_sum += zn
+                continue
+            visited[rr, cc] = True
+            if tail >= max_pixels:
+                return 0, nearer, border, 0, np.nan
+            queue[tail] = rr * w + cc
+            tail += 1
+    band_r = max(2, (r_max - r_min) // 8)
+    band_c = max(2, (c_max - c_min) // 8)
+    sides = 0
+    for i in range(nearer):
+        if near_r[i] <= r_min + band_r:
+            sides |= 1
+        if near_r[i] >= r_max - band_r:
+            sides |= 2
+        if near_c[i] <= c_min + band_c:
+            sides |= 4
+        if near_c[i] >= c_max - band_c:
+            sides |= 8
+    return 1, nearer, border, sides, near_sum / nearer if nearer else np.nan
