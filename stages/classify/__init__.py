@@ -58,8 +58,25 @@ def _frame_problem(frame: Frame, cfg: ClassifyConfig) -> str | None:
     return None
 
 
+def warm_up() -> None:
+    """Compiles (or loads from numba's cache) the verdict's kernels, so the first frame is not slow."""
+    import numpy as np
+
+    from stages.classify.kernels import connects_in_front, framing
+
+    rays = np.ones((8, 8, 3), np.float32)
+    rays.setflags(write=False)  # as recordings.geometry.pixel_rays
+    for writeable in (True, False):  # decoded depth is read-only when it wraps the message's buffer
+        depth = np.full((8, 8), 2000, np.uint16)
+        depth.setflags(write=writeable)
+        connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 16)
+        framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16)
+
+
 def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
-    """Adds `verdicts` (one per detection, none dropped) and timings_ms["classify"]."""
+    """Adds `verdicts` (one per detection, none dropped) and timings_ms["classify"]. The kernels
+    are loaded (or compiled) before the first frame, outside its timing."""
+    warm_up()
     tracker = Tracker(cfg.track_min_iou, cfg.track_max_age_frames, cfg.smooth_window)
     recording: str | None = None
     walls_key: tuple[object, ...] | None = None

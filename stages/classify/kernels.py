@@ -166,6 +166,22 @@ def framing(
                     best_r, best_c, best_d = r, c, d
     if best_r < 0:
         return -1, 0, 0, 0, np.nan
+    # A region closed in by the frame keeps every straight path from the seed to the image border
+    # crossing a frame pixel: one path up, down, left or right without one rules the frame out (the
+    # common case, a real person, costs four rows and columns instead of a walk over the room).
+    for k in range(4):
+        dr = 1 if k == 0 else -1 if k == 1 else 0
+        dc = 1 if k == 2 else -1 if k == 3 else 0
+        r, c, blocked = best_r + dr, best_c + dc, False
+        while 0 <= r < h and 0 <= c < w:
+            zp = depth_mm[r, c] * 1e-3
+            if 0 < zp < frame_z_m:
+                blocked = True
+                break
+            r += dr
+            c += dc
+        if not blocked:
+            return 0, 0, 0, 0, np.nan
     visited = np.zeros((h, w), np.bool_)
     queue = np.empty(max_pixels, np.int64)
     near_r = np.empty(4 * max_pixels, np.int32)
