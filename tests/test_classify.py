@@ -157,6 +157,22 @@ def test_the_same_person_standing_in_the_open_room_is_real() -> None:
     assert v.verdict == ("real",) and v.plane_index[0] == 0
 
 
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_reflection_seen_past_the_real_person_in_front_looks_past_them(kernel: bool) -> None:
+    # a wide mirror in the wall at z 3; the real person at z 2.2 stands in front of it and hides part
+    # of their own reflection (z 4): the reflection's box holds more of the real person than needed
+    # to make them its near mode. The real person's box owns that surface; the reflection looks past.
+    wall = [wall_z(3.0, (-3.0, 3.0), (-1.5, -1.0)), wall_z(3.0, (-3.0, 3.0), (0.9, 1.5)),
+            wall_z(3.0, (-3.0, -1.5), (-1.0, 0.9)), wall_z(3.0, (1.0, 3.0), (-1.0, 0.9))]
+    virtual_room = [wall_z(6.5, (-6.0, 6.0), (-3.0, 3.0), "other")]
+    scene = build_scene(wall + virtual_room, [[0, 1, 2, 3]], [(-0.5, 0.2, 2.2), (-0.4, 0.2, 4.0)])
+    v = verdicts_of(scene, kernel=kernel)
+    assert v.verdict == ("real", "reflected")
+    assert v.point_m[1][2] == pytest.approx(3.85, abs=0.01)
+    alone = verdicts_of(scene, dataclasses.replace(CFG, claim_overlaps=False), kernel=kernel)
+    assert alone.verdict == ("real", "real") and alone.point_m[1][2] == pytest.approx(2.05, abs=0.01)
+
+
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:
     # arm 1: x -3..1, z 0..6 (the camera's); arm 2 opens to the right at its far end: x 1..5,
     # z 3..6. Arm 1's right wall x = 1 (z 0..3) is seen; a person in arm 2 at x 1.4, z 5.5 is

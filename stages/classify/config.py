@@ -32,6 +32,11 @@ class ClassifyConfig:
     height (walls stand floor to ceiling, and the wall around a big mirror may show only as a
     strip below it); False: the inliers' in-plane rectangle. Up is the floor's normal (else the
     ceiling's, else the camera's -y)."""
+    claim_overlaps: bool = True
+    """Two overlapping boxes whose reference points are one surface (within mode_half_width_m in
+    depth): the box where it is the larger share of the pixels keeps it; the other looks past it,
+    leaving out those pixels of the first box (a reflection seen past the real person in front of the
+    mirror, a person behind another). If nothing is left, its first reference point stands."""
     min_points: int = 30
     """Fewer valid depth points than this in the box (or in its near mode) -> `unknown`."""
     bin_m: float = 0.05

@@ -429,9 +429,11 @@ def _kernel_point(
     walls: WallSet,
     registration: Registration,
     cfg: ClassifyConfig,
+    claimed: tuple[npt.NDArray[np.float64], float] | None = None,
 ) -> tuple[npt.NDArray[np.float64], int]:
     """One box's reference point by the numba kernel, nan (3,) if unknown; and how many depth
-    pixels support it (box pixels left after the plane exclusion, stride undone)."""
+    pixels support it (box pixels left after the plane exclusion, stride undone). `claimed`:
+    (another box, its reference depth): its pixels within mode_half_width_m of that depth are left out."""
     window = registration.depth_window(box)
     if window is None:
         return np.full(3, np.nan), 0
@@ -450,8 +452,76 @@ def _kernel_point(
         r0, r1, c0, c1, stride, float(box[0]), float(box[1]), float(box[2]), float(box[3]),
         DEPTH_RANGE_M[0], DEPTH_RANGE_M[1],
         cfg.bin_m, cfg.mode_fraction, cfg.mode_half_width_m, sampled_min_points(cfg, stride),
+        *_claim_args(claimed, cfg),
     )
     return point, int(n) * stride * stride
+
+
+def _claim_args(claimed: tuple[npt.NDArray[np.float64], float] | None, cfg: ClassifyConfig) -> tuple[float, ...]:
+    """(x0, y0, x1, y1, z_lo, z_hi) of a claimed box's pixels for the kernel; an empty box if none."""
+    if claimed is None:
+        return 1.0, 1.0, 0.0, 0.0, 1.0, 0.0
+    box, z_m = claimed
+    return (float(box[0]), float(box[1]), float(box[2]), float(box[3]),
+            z_m - cfg.mode_half_width_m, z_m + cfg.mode_half_width_m)
+
+
+def overlapping_claims(
+    boxes: npt.NDArray[np.float64], points: npt.NDArray[np.float64], depth_mm: npt.NDArray[np.uint16],
+    registration: Registration, cfg: ClassifyConfig,
+) -> dict[int, int]:
+    """cfg.claim_overlaps: for overlapping boxes whose reference points lie within
+    mode_half_width_m in depth (one surface, two boxes), the box where that surface is the
+    smaller share of its pixels -> the box that owns it (the larger share)."""
+    def share(i: int, z_m: float) -> float:
+        box_points, _ = registration.box_points(depth_mm, boxes[i], cfg.max_window_pixels)
+        valid = box_points[:, 2] > 0
+        on_surface = np.abs(box_points[:, 2] - z_m) <= cfg.mode_half_width_m
+        return float(on_surface.sum() / max(1, valid.sum()))
+
+    claims: dict[int, int] = {}
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            if not (np.isfinite(points[i]).all() and np.isfinite(points[j]).all()):
+                continue
+            if abs(points[i, 2] - points[j, 2]) > cfg.mode_half_width_m:
+                continue
+            a, b = boxes[i], boxes[j]
+            if min(a[2], b[2]) <= max(a[0], b[0]) or min(a[3], b[3]) <= max(a[1], b[1]):
+                continue
+            z_m = float(points[i, 2])
+            owner, other = (i, j) if share(i, z_m) >= share(j, z_m) else (j, i)
+            claims.setdefault(other, owner)
+    return claims
+
+
+def _numpy_point(
+    depth_mm: npt.NDArray[np.uint16],
+    box: npt.NDArray[np.float64],
+    excluded: npt.NDArray[np.bool_] | None,
+    walls: WallSet,
+    registration: Registration,
+    cfg: ClassifyConfig,
+    claimed: tuple[npt.NDArray[np.float64], float] | None = None,
+) -> tuple[npt.NDArray[np.float64], int]:
+    """_kernel_point in numpy: the readable reference (tests check they agree)."""
+    window = registration.depth_window(box)
+    stride = 1 if window is None else window_stride(window[1] - window[0], window[3] - window[2],
+                                                    cfg.max_window_pixels)
+    box_points, flat_index = registration.box_points(depth_mm, box, cfg.max_window_pixels)
+    keep = np.ones(len(box_points), bool)
+    if excluded is not None and len(flat_index):
+        keep &= ~excluded.reshape(-1)[flat_index]
+    if claimed is not None and len(flat_index):
+        claimed_box, z_m = claimed
+        _, in_claimed = registration.box_points(depth_mm, claimed_box)
+        keep &= ~(np.isin(flat_index, in_claimed) & (np.abs(box_points[:, 2] - z_m) <= cfg.mode_half_width_m))
+    box_points = box_points[keep]
+    if cfg.exclude_plane_pixels and cfg.plane_band_m > 0 and len(walls.all_offsets_m):
+        distance = np.abs(box_points @ walls.all_normals.T + walls.all_offsets_m)  # MxP
+        box_points = box_points[~(distance < cfg.plane_band_m).any(axis=1)]
+    point = reference_point(box_points, cfg, sampled_min_points(cfg, stride))
+    return (np.full(3, np.nan) if point is None else point.astype(np.float64)), len(box_points) * stride * stride
 
 
 def _seed_pixel(point_m: npt.NDArray[np.float64], registration: Registration) -> tuple[int, int] | None:
@@ -547,19 +617,16 @@ def classify_frame(
         if kernel:
             points[i], support[i] = _kernel_point(depth_mm, box, excluded, walls, registration, cfg)
             continue
-        window = registration.depth_window(box)
-        stride = 1 if window is None else window_stride(window[1] - window[0], window[3] - window[2],
-                                                        cfg.max_window_pixels)
-        box_points, flat_index = registration.box_points(depth_mm, box, cfg.max_window_pixels)
-        if excluded is not None and len(flat_index):
-            box_points = box_points[~excluded.reshape(-1)[flat_index]]
-        if cfg.exclude_plane_pixels and cfg.plane_band_m > 0 and len(walls.all_offsets_m):
-            distance = np.abs(box_points @ walls.all_normals.T + walls.all_offsets_m)  # MxP
-            box_points = box_points[~(distance < cfg.plane_band_m).any(axis=1)]
-        support[i] = len(box_points) * stride * stride
-        point = reference_point(box_points, cfg, sampled_min_points(cfg, stride))
-        if point is not None:
-            points[i] = point
+        points[i], support[i] = _numpy_point(depth_mm, box, excluded, walls, registration, cfg)
+    if cfg.claim_overlaps and count > 1:
+        for other, owner in overlapping_claims(boxes, points, depth_mm, registration, cfg).items():
+            claimed = (boxes[owner], float(points[owner, 2]))
+            if kernel:
+                point, n = _kernel_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
+            else:
+                point, n = _numpy_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
+            if np.isfinite(point).all():
+                points[other], support[other] = point, n
     known = np.isfinite(points).all(axis=1)  # N
     # a box that is mostly a wall returning no depth (a mirror) and has little depth of its own
     # (none, or an occluder in front) is judged by the layout: on the wall

@@ -18,7 +18,10 @@ def box_reference_point(
     depth_mm, excluded, band_normals, band_offsets, band_m, rays, a_u, a_v, a_w, b_u, b_v, b_w,
     r0, r1, c0, c1, stride, x0, y0, x1, y1, z_lo, z_hi,
     bin_m, mode_fraction, half_width_m, min_points,
+    ex_x0, ex_y0, ex_x1, ex_y1, ex_z_lo, ex_z_hi,
 ):  # -> (point (3,) float64, nan if too few points; number of box points)
+    # pixels inside the color box ex_* with depth in [ex_z_lo, ex_z_hi] are another detection's
+    # (an empty ex box: none)
     rows = (r1 - r0 + stride - 1) // stride
     cols = (c1 - c0 + stride - 1) // stride
     xs = np.empty(rows * cols, np.float64)
@@ -36,6 +39,8 @@ def box_reference_point(
             u = (z * a_u[r, c] + b_u) / w
             v = (z * a_v[r, c] + b_v) / w
             if u >= x0 and u <= x1 and v >= y0 and v <= y1:
+                if ex_z_lo <= z <= ex_z_hi and ex_x0 <= u <= ex_x1 and ex_y0 <= v <= ex_y1:
+                    continue
                 x = rays[r, c, 0] * z
                 y = rays[r, c, 1] * z
                 on_plane = False
