@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
 
@@ -17,7 +18,7 @@ import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
-from recordings.frame import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, Frame
+from recordings.frame import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, Frame, Intrinsics
 from recordings.geometry import pixel_rays
 
 WORLD = "world"  # the depth camera's frame: x right, y down, z forward
@@ -35,6 +36,7 @@ SERIES_MARGIN = "series/margin_m"
 SERIES_MS = "series/ms"
 
 VERDICT_COLORS = {"real": (40, 200, 80), "reflected": (230, 40, 40), "unknown": (240, 200, 40)}
+POINT_GRAY = (110, 110, 110)  # points on no plane
 PLANE_COLORS = {"wall": (90, 140, 255), "floor": (140, 110, 70), "ceiling": (200, 200, 200)}
 ANNOTATIONS = [
     (0, "other", (0, 0, 0, 0)),
@@ -83,6 +85,12 @@ def blueprint() -> rrb.Blueprint:
         ),
         collapse_panels=True,
     )
+
+
+@lru_cache(maxsize=8)
+def _decimated_rays(intrinsics: Intrinsics, stride: int) -> npt.NDArray[np.float32]:
+    """(n, 3) rays of every stride-th pixel in both directions, row-major."""
+    return np.ascontiguousarray(pixel_rays(intrinsics)[::stride, ::stride].reshape(-1, 3))
 
 
 def _rect_outline(corners: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
@@ -189,14 +197,17 @@ class RerunLogger:
         assert frame.depth_mm is not None
         height, width = frame.depth_mm.shape
         stride = max(1, math.ceil(math.sqrt(height * width / max(1, self.cfg.point_budget))))
-        depth = frame.depth_mm[::stride, ::stride]  # hxw
-        rays = pixel_rays(frame.depth_intrinsics)[::stride, ::stride]  # hxwx3
-        valid = depth > 0
-        points = rays[valid] * (depth[valid].astype(np.float32) * np.float32(1e-3))[:, None]  # Nx3
-        colors = np.full(depth.shape + (3,), 110, np.uint8)  # hxwx3 gray
-        for plane in frame.planes or ():
-            colors[plane.mask[::stride, ::stride]] = PLANE_COLORS.get(plane.label, (255, 0, 255))
-        self.stream.log(POINTS, rr.Points3D(points, colors=colors[valid], radii=0.01))
+        depth = frame.depth_mm[::stride, ::stride].ravel()  # n
+        valid = np.flatnonzero(depth)  # k
+        rays = _decimated_rays(frame.depth_intrinsics, stride)[valid]  # kx3
+        points = rays * (depth[valid] * np.float32(1e-3)).astype(np.float32)[:, None]  # kx3
+        colors: npt.NDArray[np.uint8] | tuple[int, int, int] = POINT_GRAY
+        if frame.planes:
+            grid = np.full(depth.shape + (3,), POINT_GRAY, np.uint8)  # nx3
+            for plane in frame.planes:
+                grid[plane.mask[::stride, ::stride].ravel()] = PLANE_COLORS.get(plane.label, (255, 0, 255))
+            colors = grid[valid]
+        self.stream.log(POINTS, rr.Points3D(points, colors=colors, radii=0.01))
 
     def _log_boxes(self, frame: Frame) -> None:
         detections = frame.detections

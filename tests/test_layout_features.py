@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from recordings.frame import Intrinsics
-from stages.layout.features import FEATURE_CHANNELS, depth_features
+from stages.layout.features import FEATURE_CHANNELS, depth_features, pool_depth
 
 K = Intrinsics.kinect2_depth()
 LOG_DEPTH, VALID, NX, NY, NZ, RAY_Y = range(6)
@@ -89,3 +89,26 @@ def test_other_sizes_are_padded_and_checked():
         depth_features(np.zeros((456, 608), np.uint16), K)
     with pytest.raises(ValueError, match=r"must be \(H, W\)"):
         depth_features(np.zeros((1, 424, 512), np.uint16), K)
+
+
+@pytest.mark.parametrize("dtype", [np.uint16, np.float32])
+def test_pooling_is_the_block_mean_of_the_valid_pixels(dtype):
+    # A plain numpy reference: pad with missing pixels, mean of the readings in (0, 12 m] per 4x4 cell.
+    rng = np.random.default_rng(3)
+    odd = Intrinsics(510, 421, 365.0, 365.0, 255.0, 210.0)
+    depth = rng.integers(0, 14000, (421, 510)).astype(dtype)
+    depth[rng.random(depth.shape) < 0.3] = 0
+    if dtype == np.float32:
+        depth[rng.random(depth.shape) < 0.05] = np.nan  # missing, like 0
+    z_m, valid = pool_depth(depth, odd, 4)
+    padded = np.zeros((424, 512), np.float64)
+    padded[:421, :510] = np.nan_to_num(depth.astype(np.float64))
+    ok = (padded > 0) & (padded <= 12000)
+    cells = lambda a: a.reshape(106, 4, 128, 4).sum(axis=(1, 3))  # noqa: E731
+    count = cells(ok)
+    expected_valid = count / 16
+    with np.errstate(invalid="ignore", divide="ignore"):
+        expected_z = np.where(expected_valid >= 0.25, cells(np.where(ok, padded, 0)) / count * 1e-3, 0)
+    np.testing.assert_allclose(valid, expected_valid, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(z_m, expected_z, rtol=1e-6, atol=0)
+    assert z_m.dtype == np.float32 and valid.dtype == np.float32

@@ -1,4 +1,4 @@
-"""Depth image -> the layout network's input at the working resolution. Pure torch.
+"""Depth image -> the layout network's input at the working resolution. numpy, and one numba kernel for the pooling.
 
 The working resolution is the depth image's divided by `downsample` (4: 512x424 -> 128x106), by an
 area average over the valid pixels only, so holes do not drag depth toward zero. Channels
@@ -20,9 +20,9 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-import cv2
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from recordings.frame import Intrinsics
 from recordings.geometry import pixel_rays
@@ -85,20 +85,37 @@ def pool_depth(
             f"depth is {width}x{height} but the intrinsics are for "
             f"{intrinsics.width}x{intrinsics.height}"
         )
-    valid = (depth_mm > 0) & (depth_mm <= MAX_VALID_DEPTH_MM)  # HxW
-    z_m = depth_mm.astype(np.float32) * np.float32(1e-3)  # HxW
-    np.multiply(z_m, valid, out=z_m)  # 0 where missing
-    valid_f = valid.astype(np.float32)
-    pad_h, pad_w = (-height) % downsample, (-width) % downsample
-    if pad_h or pad_w:
-        z_m = np.pad(z_m, ((0, pad_h), (0, pad_w)))
-        valid_f = np.pad(valid_f, ((0, pad_h), (0, pad_w)))
-    h, w = z_m.shape[0] // downsample, z_m.shape[1] // downsample
-    # INTER_AREA at an integer factor is the block mean.
-    z_sum = cv2.resize(z_m, (w, h), interpolation=cv2.INTER_AREA)  # hxw
-    valid_fraction = cv2.resize(valid_f, (w, h), interpolation=cv2.INTER_AREA)  # hxw
-    z_cell = z_sum / np.maximum(valid_fraction, np.float32(1e-6))
-    z_cell[valid_fraction < MIN_CELL_VALID_FRACTION] = 0
+    return _pool_cells(depth_mm, downsample, MAX_VALID_DEPTH_MM, MIN_CELL_VALID_FRACTION)
+
+
+@njit(cache=True, nogil=True)
+def _pool_cells(depth_mm, downsample, max_valid_mm, min_valid_fraction):  # -> (z_cell_m, valid_fraction)
+    """One pass over the pixels: each cell's sum and count of readings in (0, max_valid_mm] (NaN is
+    missing too); the image is padded with missing pixels up to a multiple of `downsample`."""
+    height, width = depth_mm.shape
+    h, w = -(-height // downsample), -(-width // downsample)
+    z_sum_mm = np.zeros((h, w), np.float64)
+    count = np.zeros((h, w), np.int32)
+    for r in range(height):
+        row = r // downsample
+        for j in range(w):
+            total = 0.0
+            n = 0
+            for c in range(j * downsample, min((j + 1) * downsample, width)):
+                d = depth_mm[r, c]
+                if d > 0 and d <= max_valid_mm:
+                    total += d
+                    n += 1
+            z_sum_mm[row, j] += total
+            count[row, j] += n
+    z_cell = np.zeros((h, w), np.float32)
+    valid_fraction = np.empty((h, w), np.float32)
+    area = downsample * downsample
+    for i in range(h):
+        for j in range(w):
+            valid_fraction[i, j] = count[i, j] / area
+            if count[i, j] > 0 and valid_fraction[i, j] >= min_valid_fraction:
+                z_cell[i, j] = z_sum_mm[i, j] / count[i, j] * 1e-3
     return z_cell, valid_fraction
 
 
