@@ -135,13 +135,14 @@ def test_reflection_in_a_mirror_above_the_floor_stays_reflected_with_the_opening
     assert v.verdict == ("reflected",) and v.margin_m[0] < -0.8
 
 
-def framed_mirror_scene(with_frame: bool) -> Scene:
+def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float = 0.6) -> Scene:
     """A room (back wall at z 6, floor 1.2 m below the camera); a free-standing mirror at z 2.5 seen
-    as its 5 cm frame around a hole (x -0.3..0.3, y -0.6..0.6) through which a person appears at z 4,
-    in front of the back wall: no wall plane is crossed, only the frame tells."""
+    as its 5 cm frame around a hole (x -hole_x_m..hole_x_m, y -hole_y_m..hole_y_m) through which a
+    person appears at z 4, in front of the back wall: no wall plane is crossed, only the frame tells."""
     room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
-    frame = [wall_z(2.5, (-0.35, 0.35), (-0.65, -0.6), "other"), wall_z(2.5, (-0.35, 0.35), (0.6, 0.65), "other"),
-             wall_z(2.5, (-0.35, -0.3), (-0.6, 0.6), "other"), wall_z(2.5, (0.3, 0.35), (-0.6, 0.6), "other")]
+    x, y, e = hole_x_m, hole_y_m, 0.05
+    frame = [wall_z(2.5, (-x - e, x + e), (-y - e, -y), "other"), wall_z(2.5, (-x - e, x + e), (y, y + e), "other"),
+             wall_z(2.5, (-x - e, -x), (-y, y), "other"), wall_z(2.5, (x, x + e), (-y, y), "other")]
     return build_scene(room + (frame if with_frame else []), [[0]], [(0.0, 0.1, 4.0)])
 
 
@@ -150,6 +151,15 @@ def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() ->
     assert v.verdict == ("reflected",) and v.verdict_infinite == ("real",)
     assert v.plane_index[0] == -1 and v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.05)
     assert verdicts_of(framed_mirror_scene(True), dataclasses.replace(CFG, framed_check=False)).verdict == ("real",)
+
+
+def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> None:
+    # a real person behind furniture, seen through a gap: their few visible pixels are closed in by
+    # nearer surfaces, but the region is far smaller than a person's minimal support in the box
+    scene = framed_mirror_scene(with_frame=True, hole_x_m=0.11, hole_y_m=0.11)  # ~1000 px of 6000 in the box
+    v = verdicts_of(scene)
+    assert v.verdict == ("real",) and v.plane_index[0] == 0
+    assert verdicts_of(scene, dataclasses.replace(CFG, min_support_fraction=0.0)).verdict == ("reflected",)
 
 
 def test_the_same_person_standing_in_the_open_room_is_real() -> None:

@@ -41,8 +41,14 @@ class ClassifyConfig:
     """Fewer valid depth points than this in the box (or in its near mode) -> `unknown`."""
     bin_m: float = 0.05
     """Depth histogram bin width for the near-mode reference point."""
-    mode_fraction: float = 0.3
-    """A depth mode is strong if its (smoothed) count is at least this fraction of the largest."""
+    mode_fraction: float = 0.6
+    """A depth mode is strong if its (smoothed) count is at least this fraction of the largest; the
+    nearest strong mode is the person. A low fraction lets a small nearer surface win (a mirror's
+    frame, a chair back, a wardrobe door's edge); a high one lets the background seen through the legs
+    win where it is not a fitted plane (wall and floor pixels are left out before this). Tuning seeds
+    101 / 202, reflections flagged: 0.3 -> 58 / 65 %, 0.6 -> 72 / 68 %, 0.85 -> 79 / 70 %; real
+    people flagged 0.4 / 0.0 % at 0.3, 0.4 / 0.1 % above. 0.6 is the largest that keeps a person of
+    thin parts in front of a wall that fills 59 % of the box (tests/test_classify.py)."""
     mode_half_width_m: float = 0.3
     """Points within this depth of the chosen mode form the person (a body's depth extent)."""
     exclude_plane_pixels: bool = True
@@ -88,7 +94,9 @@ class ClassifyConfig:
     continuing or farther depth (never onto a nearer jump) stays under framed_max_fraction of the
     image and meets nearer pixels at its top, bottom, left and right. That is a mirror's edge, on a
     wardrobe or a stand as much as on a wall; a real person's background is the room, which leads
-    everywhere. Such a verdict has plane -1 and margin_m = the frame's mean depth minus the person's."""
+    everywhere. The region must hold at least min_support_fraction of the box's area (in depth
+    pixels): a speck of a body walled in by nearer furniture is not a mirror's image. Such a verdict
+    has plane -1 and margin_m = the frame's mean depth minus the person's."""
     framed_max_fraction: float = 0.25
     """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
     min_support_fraction: float = 0.2

@@ -561,20 +561,22 @@ def framed_margin_m(
     point_m: npt.NDArray[np.float64],
     registration: Registration,
     cfg: ClassifyConfig,
+    min_pixels: int = 1,
 ) -> float | None:
     """cfg.framed_check for one reference point: the frame's mean depth minus the person's when the
     region behind them is closed in on all four sides by a nearer surface that stands in front of
-    them by more than the behind-the-wall margin; None otherwise."""
+    them by more than the behind-the-wall margin; None otherwise. A region under `min_pixels` (the
+    person's own minimal support: a speck of a body cut out by nearer furniture) is no mirror."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
     z = float(point_m[2])
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
-    status, nearer, border, sides, frame_z_m = framing(
+    status, pixels, nearer, border, sides, frame_z_m = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, z - float(behind_margin_m(np.float64(z), cfg)), max_pixels,
     )
-    if status != 1 or sides != 0b1111 or border * 10 > nearer:
+    if status != 1 or pixels < min_pixels or sides != 0b1111 or border * 10 > nearer:
         return None
     return float(frame_z_m) - z
 
@@ -667,7 +669,10 @@ def classify_frame(
     if cfg.framed_check and cfg.rule == "extent":
         for i in np.nonzero(known)[0]:
             if verdict[i] == "real":
-                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg)
+                window = registration.depth_box(boxes[i], float(points[i, 2]))
+                area = 0 if window is None else (window[1] - window[0]) * (window[3] - window[2])
+                min_pixels = max(1, int(cfg.min_support_fraction * area))
+                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
     for i in np.nonzero(on_wall)[0]:

@@ -150,7 +150,7 @@ def connects_in_front(
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
     frame_z_m, max_pixels,
-):  # -> (status, nearer, border, sides, frame_z_m): status 1 bounded, 0 not (too big), -1 no seed
+):  # -> (status, pixels, nearer, border, sides, frame_z_m): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
     step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
@@ -159,7 +159,7 @@ def framing(
     nearer edge (frame, wall, wardrobe door) on every side. Returns the number of blocked neighbours
     nearer than frame_z_m (the frame: in front of the person), of steps off the image border, a 4-bit
     mask of the region's sides (top, bottom, left, right band of its bounding box) that have such a
-    neighbour, and their mean depth."""
+    neighbour, and their mean depth; `pixels` is the size of the region walked."""
     h, w = depth_mm.shape
     best_r, best_c, best_d = -1, -1, 1 << 30
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
@@ -170,7 +170,7 @@ def framing(
                 if d < best_d:
                     best_r, best_c, best_d = r, c, d
     if best_r < 0:
-        return -1, 0, 0, 0, np.nan
+        return -1, 0, 0, 0, 0, np.nan
     # A region closed in by the frame keeps every straight path from the seed to the image border
     # crossing a frame pixel: one path up, down, left or right without one rules the frame out (the
     # common case, a real person, costs four rows and columns instead of a walk over the room).
@@ -186,7 +186,7 @@ def framing(
             r += dr
             c += dc
         if not blocked:
-            return 0, 0, 0, 0, np.nan
+            return 0, 0, 0, 0, 0, np.nan
     visited = np.zeros((h, w), np.bool_)
     queue = np.empty(max_pixels, np.int64)
     near_r = np.empty(4 * max_pixels, np.int32)
@@ -221,7 +221,7 @@ def framing(
                 continue
             visited[rr, cc] = True
             if tail >= max_pixels:
-                return 0, nearer, border, 0, np.nan
+                return 0, tail, nearer, border, 0, np.nan
             queue[tail] = rr * w + cc
             tail += 1
     band_r = max(2, (r_max - r_min) // 8)
@@ -236,4 +236,4 @@ def framing(
             sides |= 4
         if near_c[i] >= c_max - band_c:
             sides |= 8
-    return 1, nearer, border, sides, near_sum / nearer if nearer else np.nan
+    return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan
