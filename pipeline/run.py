@@ -261,8 +261,12 @@ def run_local(
 
 
 def set_threads(threads: int) -> None:
-    """Torch and numba threads for this process, so workers do not oversubscribe cores."""
+    """Torch and OpenCV threads for this process, so workers do not oversubscribe cores (the numba
+    kernels are single-threaded)."""
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    import cv2
+
+    cv2.setNumThreads(threads)
     try:
         import torch
 

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -60,6 +61,7 @@ def main() -> int:
     parser.add_argument("--batch", type=int, default=1, help="frames per predict call (cuda)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    cv2.setNumThreads(args.threads)  # the upsampling: one core means one thread
     model = LayoutModel.load(args.weights, args.device, args.threads)
     intrinsics = Intrinsics.kinect2_depth()
     rng = np.random.default_rng(0)

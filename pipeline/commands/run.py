@@ -43,7 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--engine", default="local", choices=["local", "ray"], help="where recordings run")
     p.add_argument("--workers", type=int, default=1, help="worker processes (local engine)")
     p.add_argument("--address", default=None, help="Ray cluster address (ray engine); default: start one locally")
-    p.add_argument("--threads", type=int, default=1, help="torch/numba threads per worker")
+    p.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads per worker")
     p.add_argument("--window-s", type=float, default=600.0,
                    help="cut recordings longer than this into windows at chunk boundaries, one unit of work "
                         "each (outputs <recording>.wNNNN.*); 0: never")
