@@ -39,7 +39,7 @@ def main() -> int:
     summary = run_local(plan_units(expand_inputs([synth]), args.window_s, cfg.decode), out, cfg, progress=False)
     print(summary.text())
     return subprocess.run([sys.executable, "-m", "pipeline", "eval", str(out), "--gt", str(synth), "--bootstrap", "0"],
-                          cwd=ROOT).returncode
+                          check=False, cwd=ROOT).returncode
 
 
 if __name__ == "__main__":

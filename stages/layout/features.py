@@ -96,18 +96,15 @@ def _pool_cells(depth_mm, downsample, max_valid_mm, min_valid_fraction):  # -> (
     h, w = -(-height // downsample), -(-width // downsample)
     z_sum_mm = np.zeros((h, w), np.float64)
     count = np.zeros((h, w), np.int32)
+    cell_of_col = np.arange(width) // downsample
     for r in range(height):
-        row = r // downsample
-        for j in range(w):
-            total = 0.0
-            n = 0
-            for c in range(j * downsample, min((j + 1) * downsample, width)):
-                d = depth_mm[r, c]
-                if d > 0 and d <= max_valid_mm:
-                    total += d
-                    n += 1
-            z_sum_mm[row, j] += total
-            count[row, j] += n
+        sums = z_sum_mm[r // downsample]
+        counts = count[r // downsample]
+        for c in range(width):
+            d = depth_mm[r, c]
+            if d > 0 and d <= max_valid_mm:
+                sums[cell_of_col[c]] += d
+                counts[cell_of_col[c]] += 1
     z_cell = np.zeros((h, w), np.float32)
     valid_fraction = np.empty((h, w), np.float32)
     area = downsample * downsample
@@ -148,36 +145,47 @@ def pooled_features(
     # Every other cell is plenty for a normaliser, at a quarter of the cost.
     sample = log_z[::2, ::2][cell_valid[::2, ::2]]
     median = np.median(sample if sample.size else log_z[cell_valid])
-    features[0] = np.where(cell_valid, np.clip(log_z - median, -LOG_DEPTH_CLIP, LOG_DEPTH_CLIP), 0)
-    features[1] = valid_fraction
-
-    # Normals from central differences of the back-projected cell centres, one plane per axis.
     rays = cell_rays_planar(intrinsics, downsample)  # 3xhxw
-    points = rays * z_cell  # 3xhxw
-    points_pad = np.pad(points, ((0, 0), (1, 1), (1, 1)), mode="edge")
-    valid_pad = np.pad(cell_valid, 1)
-    d_u = points_pad[:, 1:-1, 2:] - points_pad[:, 1:-1, :-2]  # 3xhxw
-    d_v = points_pad[:, 2:, 1:-1] - points_pad[:, :-2, 1:-1]  # 3xhxw
-    normal = features[2:5]  # 3xhxw view: d_v x d_u, toward the camera for a frontal plane
-    np.subtract(d_v[1] * d_u[2], d_v[2] * d_u[1], out=normal[0])
-    np.subtract(d_v[2] * d_u[0], d_v[0] * d_u[2], out=normal[1])
-    np.subtract(d_v[0] * d_u[1], d_v[1] * d_u[0], out=normal[2])
-    toward = normal[0] * points[0] + normal[1] * points[1] + normal[2] * points[2]  # hxw
-    length = np.sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2])
-    neighbours_valid = (
-        cell_valid
-        & valid_pad[1:-1, 2:]
-        & valid_pad[1:-1, :-2]
-        & valid_pad[2:, 1:-1]
-        & valid_pad[:-2, 1:-1]
-        & (length > 0)
-    )  # hxw
-    # Unit length, flipped to face the camera, 0 where a neighbour has no depth.
-    scale = np.where(toward > 0, np.float32(-1), np.float32(1)) / np.maximum(length, 1e-12)
-    scale[~neighbours_valid] = 0
-    normal *= scale
-    features[5] = rays[1]
+    _cell_features(z_cell, log_z, valid_fraction, rays, np.float32(median), np.float32(LOG_DEPTH_CLIP), features)
     return features
+
+
+@njit(cache=True, nogil=True)
+def _cell_features(z_cell, log_z, valid_fraction, rays, median, clip, features):  # fills features (6, h, w)
+    """Per cell: the clipped relative log depth, the valid fraction, the unit normal toward the camera
+    from central differences of the back-projected neighbours (d_v x d_u; 0 on the border and where a
+    neighbour has no depth) and the ray's y. float32 throughout, like the inputs."""
+    h, w = z_cell.shape
+    zero = np.float32(0.0)
+    for i in range(h):
+        for j in range(w):
+            features[1, i, j] = valid_fraction[i, j]
+            features[5, i, j] = rays[1, i, j]
+            z = z_cell[i, j]
+            if not z > 0:
+                continue
+            features[0, i, j] = min(max(log_z[i, j] - median, -clip), clip)
+            if i == 0 or j == 0 or i == h - 1 or j == w - 1:
+                continue
+            if not (z_cell[i, j + 1] > 0 and z_cell[i, j - 1] > 0 and z_cell[i + 1, j] > 0 and z_cell[i - 1, j] > 0):
+                continue
+            du0 = rays[0, i, j + 1] * z_cell[i, j + 1] - rays[0, i, j - 1] * z_cell[i, j - 1]
+            du1 = rays[1, i, j + 1] * z_cell[i, j + 1] - rays[1, i, j - 1] * z_cell[i, j - 1]
+            du2 = rays[2, i, j + 1] * z_cell[i, j + 1] - rays[2, i, j - 1] * z_cell[i, j - 1]
+            dv0 = rays[0, i + 1, j] * z_cell[i + 1, j] - rays[0, i - 1, j] * z_cell[i - 1, j]
+            dv1 = rays[1, i + 1, j] * z_cell[i + 1, j] - rays[1, i - 1, j] * z_cell[i - 1, j]
+            dv2 = rays[2, i + 1, j] * z_cell[i + 1, j] - rays[2, i - 1, j] * z_cell[i - 1, j]
+            n0 = dv1 * du2 - dv2 * du1
+            n1 = dv2 * du0 - dv0 * du2
+            n2 = dv0 * du1 - dv1 * du0
+            length = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+            if not length > zero:
+                continue
+            toward = n0 * rays[0, i, j] * z + n1 * rays[1, i, j] * z + n2 * rays[2, i, j] * z
+            scale = (np.float32(-1.0) if toward > zero else np.float32(1.0)) / length
+            features[2, i, j] = n0 * scale
+            features[3, i, j] = n1 * scale
+            features[4, i, j] = n2 * scale
 
 
 def batch_features(
