@@ -89,8 +89,10 @@ def blueprint() -> rrb.Blueprint:
 
 @lru_cache(maxsize=8)
 def _decimated_rays(intrinsics: Intrinsics, stride: int) -> npt.NDArray[np.float32]:
-    """(n, 3) rays of every stride-th pixel in both directions, row-major."""
-    return np.ascontiguousarray(pixel_rays(intrinsics)[::stride, ::stride].reshape(-1, 3))
+    """(n, 3) rays of every stride-th pixel in both directions, row-major; read-only (cached)."""
+    rays = np.ascontiguousarray(pixel_rays(intrinsics)[::stride, ::stride].reshape(-1, 3))
+    rays.setflags(write=False)
+    return rays
 
 
 def _rect_outline(corners: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
@@ -200,7 +202,7 @@ class RerunLogger:
         depth = frame.depth_mm[::stride, ::stride].ravel()  # n
         valid = np.flatnonzero(depth)  # k
         rays = _decimated_rays(frame.depth_intrinsics, stride)[valid]  # kx3
-        points = rays * (depth[valid] * np.float32(1e-3)).astype(np.float32)[:, None]  # kx3
+        points = rays * (depth[valid] * np.float32(1e-3))[:, None]  # kx3, float32
         colors: npt.NDArray[np.uint8] | tuple[int, int, int] = POINT_GRAY
         if frame.planes:
             grid = np.full(depth.shape + (3,), POINT_GRAY, np.uint8)  # nx3

@@ -102,8 +102,8 @@ class LayoutModel:
         # Per input shape, a traced and frozen copy of the net (same outputs, ~25% less CPU: the
         # per-op overhead dominates a net this small); built at the freeze_after-th call with that
         # shape, so that a one-frame command does not pay the tracing (seconds); the pipe (from_config)
-        # traces at its first call, so that the one-time cost (~1 s, ~60 MiB) comes before a recording's
-        # steady state instead of in the middle of it.
+        # traces when the model is built, for Kinect v2's depth size (other sizes at their first call),
+        # so that the one-time cost (~1 s, ~60 MiB) is start-up, not part of a recording's frames.
         self.freeze_after = freeze_after
         self._frozen: dict[tuple[int, ...], torch.nn.Module] = {}
         self._calls: dict[tuple[int, ...], int] = {}
@@ -126,7 +126,10 @@ class LayoutModel:
 
     @staticmethod
     def from_config(cfg: LayoutConfig) -> LayoutModel:
-        return LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1)
+        model = LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1)
+        depth = Intrinsics.kinect2_depth()
+        model.predict(np.zeros((1, depth.height, depth.width), np.uint16), depth)  # traces the net now
+        return model
 
     def predict_working(
         self, depth_mm: npt.NDArray[np.integer], intrinsics: Intrinsics | None = None
