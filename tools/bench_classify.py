@@ -1,6 +1,6 @@
 """Benchmark: registration + verdict (the classify stage) per frame, one core.
 
-    python tools/bench_classify.py [--frames 400] [--people 2]
+    python tools/bench_classify.py [--frames 400] [--people 2] [--set FIELD=VALUE ...]
 
 Scenes are the hand-built Kinect v2 rooms of stages/classify/scenes.py (512x424 depth, 1080p
 color boxes): a wall with a mirror, real people in front and their reflections. Prints ms per
@@ -14,6 +14,8 @@ frame for
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
 import os
 import statistics
 import sys
@@ -66,8 +68,11 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=400)
     parser.add_argument("--people", type=int, default=2, choices=(1, 2),
                         help="real people (each also reflected)")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a ClassifyConfig field (e.g. opening_check=False), repeatable")
     args = parser.parse_args()
-    cfg = ClassifyConfig()
+    overrides = {key: ast.literal_eval(value) for key, value in (item.split("=", 1) for item in args.set)}
+    cfg = dataclasses.replace(ClassifyConfig(), **overrides)
     scenes = [mirror_scene(args.people, seed) for seed in range(8)]
     scene = scenes[0]
     registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
