@@ -1,4 +1,4 @@
-"""Depth image -> the layout network's input at the working resolution. numpy, and one numba kernel for the pooling.
+"""Depth image -> the layout network's input at the working resolution (numpy, two numba kernels).
 
 The working resolution is the depth image's divided by `downsample` (4: 512x424 -> 128x106), by an
 area average over the valid pixels only, so holes do not drag depth toward zero. Channels
