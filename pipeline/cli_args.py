@@ -1,8 +1,27 @@
-"""Argument parsing shared by the single-frame commands (`segment`, `planes`)."""
+"""Argument parsing shared by the commands and tools (`segment`, `planes`, the benchmarks)."""
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+from typing import TypeVar
+
 from recordings.frame import Intrinsics
+
+Config = TypeVar("Config")
+
+
+def with_overrides(base: Config, pairs: list[str]) -> Config:
+    """A frozen config with fields replaced from 'FIELD=VALUE' strings (VALUE a Python literal, else
+    the text itself): `--set mode_fraction=0.6`."""
+    changes: dict[str, object] = {}
+    for pair in pairs:
+        name, _, text = pair.partition("=")
+        try:
+            changes[name] = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            changes[name] = text
+    return dataclasses.replace(base, **changes) if changes else base  # type: ignore[type-var]
 
 
 def parse_intrinsics(text: str | None, width: int, height: int) -> Intrinsics:

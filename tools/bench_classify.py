@@ -14,8 +14,6 @@ frame for
 from __future__ import annotations
 
 import argparse
-import ast
-import dataclasses
 import os
 import statistics
 import sys
@@ -29,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from recordings.frame import Detections, Frame  # noqa: E402
+from pipeline.cli_args import with_overrides  # noqa: E402
 from recordings.registration import registration_for  # noqa: E402
 from stages.classify import ClassifyConfig, WallSet, classify, classify_frame  # noqa: E402
 from stages.classify.scenes import build_scene, wall_z  # noqa: E402
@@ -71,8 +70,7 @@ def main() -> int:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ClassifyConfig field (e.g. opening_check=False), repeatable")
     args = parser.parse_args()
-    overrides = {key: ast.literal_eval(value) for key, value in (item.split("=", 1) for item in args.set)}
-    cfg = dataclasses.replace(ClassifyConfig(), **overrides)
+    cfg = with_overrides(ClassifyConfig(), args.set)
     scenes = [mirror_scene(args.people, seed) for seed in range(8)]
     scene = scenes[0]
     registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)

@@ -23,8 +23,6 @@ fields for both chains, `--planes-set` PlanesConfig fields, to try a change befo
 from __future__ import annotations
 
 import argparse
-import ast
-import dataclasses
 import os
 import sys
 import time
@@ -39,6 +37,7 @@ import polars as pl  # noqa: E402
 
 from bench_classify_oracle import truth_layout, with_truth_layout  # noqa: E402
 from eval.matching import match  # noqa: E402
+from pipeline.cli_args import with_overrides  # noqa: E402
 from recordings.frame import Frame, labels_from_heatmaps  # noqa: E402
 from recordings.geometry import project  # noqa: E402
 from recordings.reader import DecodeConfig, RecordingReport, read_frames  # noqa: E402
@@ -151,17 +150,6 @@ def cause(row: dict[str, object]) -> str:
     return f"other ({p} vs {o})"
 
 
-def _override(cls: type, base: object, pairs: list[str]) -> object:
-    changes = {}
-    for pair in pairs:
-        name, _, text = pair.partition("=")
-        try:
-            changes[name] = ast.literal_eval(text)
-        except (ValueError, SyntaxError):
-            changes[name] = text
-    return dataclasses.replace(base, **changes) if changes else base
-
-
 def rates(table: pl.DataFrame, prefix: str) -> pl.DataFrame:
     """Flag rates per truth category and mirror kind (score >= 0.5)."""
     return (table.group_by("truth", "mirror_kind")
@@ -182,8 +170,8 @@ def main() -> int:
     parser.add_argument("--min-score", type=float, default=0.5)
     parser.add_argument("--show", type=int, default=8, help="example rows per cause")
     args = parser.parse_args()
-    cfg = _override(ClassifyConfig, ClassifyConfig(), args.set)
-    planes_cfg = _override(PlanesConfig, PlanesConfig(), args.planes_set)
+    cfg = with_overrides(ClassifyConfig(), args.set)
+    planes_cfg = with_overrides(PlanesConfig(), args.planes_set)
     start = time.perf_counter()
     rows = []
     paths = sorted(args.synth.rglob("*.mcap"))

@@ -9,7 +9,6 @@ Tune on seeds 101 / 202 (`python -m pipeline synth --households 6 --seconds 20 -
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import os
 import subprocess
@@ -21,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline.cli import build_parser  # noqa: E402
+from pipeline.cli_args import with_overrides  # noqa: E402
 from pipeline.commands.run import build_config  # noqa: E402
 from pipeline.run import expand_inputs, plan_units, run_local  # noqa: E402
 
@@ -30,11 +30,10 @@ def main() -> int:
         print(__doc__)
         return 2
     synth, out = Path(sys.argv[1]), Path(sys.argv[2])
-    overrides = {key: ast.literal_eval(value) for key, value in (a.split("=", 1) for a in sys.argv[3:])}
     args = build_parser().parse_args(["run", str(synth), "--out", str(out), "--rerun", "off", "--no-progress"])
     cfg = build_config(args)
     assert cfg.classify is not None
-    cfg = dataclasses.replace(cfg, classify=dataclasses.replace(cfg.classify, **overrides))
+    cfg = dataclasses.replace(cfg, classify=with_overrides(cfg.classify, sys.argv[3:]))
     out.mkdir(parents=True, exist_ok=True)
     summary = run_local(plan_units(expand_inputs([synth]), args.window_s, cfg.decode), out, cfg, progress=False)
     print(summary.text())

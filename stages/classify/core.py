@@ -524,6 +524,11 @@ def _numpy_point(
     return (np.full(3, np.nan) if point is None else point.astype(np.float64)), len(box_points) * stride * stride
 
 
+def window_area(window: tuple[int, int, int, int] | None) -> int:
+    """Pixels of a depth window (r0, r1, c0, c1) from Registration.depth_box; 0 for None."""
+    return 0 if window is None else (window[1] - window[0]) * (window[3] - window[2])
+
+
 def _seed_pixel(point_m: npt.NDArray[np.float64], registration: Registration) -> tuple[int, int] | None:
     """The depth pixel (row, col) a depth-frame point projects to; None if behind or outside."""
     di = registration.depth_intrinsics
@@ -639,7 +644,7 @@ def classify_frame(
             window = registration.depth_box(boxes[i], float(z_m))
             if window is None:
                 continue
-            area = (window[1] - window[0]) * (window[3] - window[2])
+            area = window_area(window)
             if known[i] and support[i] >= cfg.min_support_fraction * area:
                 continue
             fraction = wall_fraction(layout, window, depth_mm, no_depth_only=True)
@@ -669,8 +674,7 @@ def classify_frame(
     if cfg.framed_check and cfg.rule == "extent":
         for i in np.nonzero(known)[0]:
             if verdict[i] == "real":
-                window = registration.depth_box(boxes[i], float(points[i, 2]))
-                area = 0 if window is None else (window[1] - window[0]) * (window[3] - window[2])
+                area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels)
                 if frame_margin_m is not None:
