@@ -135,15 +135,20 @@ def test_reflection_in_a_mirror_above_the_floor_stays_reflected_with_the_opening
     assert v.verdict == ("reflected",) and v.margin_m[0] < -0.8
 
 
-def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float = 0.6) -> Scene:
+def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float = 0.6,
+                        center_m: tuple[float, float] = (0.0, 0.0)) -> Scene:
     """A room (back wall at z 6, floor 1.2 m below the camera); a free-standing mirror at z 2.5 seen
-    as its 5 cm frame around a hole (x -hole_x_m..hole_x_m, y -hole_y_m..hole_y_m) through which a
-    person appears at z 4, in front of the back wall: no wall plane is crossed, only the frame tells."""
+    as its 5 cm frame around a hole (x -hole_x_m..hole_x_m, y -hole_y_m..hole_y_m about center_m)
+    through which a person appears at z 4, in front of the back wall: no wall plane is crossed, only
+    the frame tells."""
     room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
-    x, y, e = hole_x_m, hole_y_m, 0.05
-    frame = [wall_z(2.5, (-x - e, x + e), (-y - e, -y), "other"), wall_z(2.5, (-x - e, x + e), (y, y + e), "other"),
-             wall_z(2.5, (-x - e, -x), (-y, y), "other"), wall_z(2.5, (x, x + e), (-y, y), "other")]
-    return build_scene(room + (frame if with_frame else []), [[0]], [(0.0, 0.1, 4.0)])
+    (cx, cy), x, y, e = center_m, hole_x_m, hole_y_m, 0.05
+    frame = [wall_z(2.5, (cx - x - e, cx + x + e), (cy - y - e, cy - y), "other"),
+             wall_z(2.5, (cx - x - e, cx + x + e), (cy + y, cy + y + e), "other"),
+             wall_z(2.5, (cx - x - e, cx - x), (cy - y, cy + y), "other"),
+             wall_z(2.5, (cx + x, cx + x + e), (cy - y, cy + y), "other")]
+    person = (cx * 4.0 / 2.5, 0.1 + cy * 4.0 / 2.5, 4.0)  # seen through the middle of the hole
+    return build_scene(room + (frame if with_frame else []), [[0]], [person])
 
 
 def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() -> None:
@@ -160,6 +165,28 @@ def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> 
     v = verdicts_of(scene)
     assert v.verdict == ("real",) and v.plane_index[0] == 0
     assert verdicts_of(scene, dataclasses.replace(CFG, min_support_fraction=0.0)).verdict == ("reflected",)
+
+
+def test_a_mirror_cut_off_by_the_side_of_the_picture_is_closed_by_the_border() -> None:
+    # the mirror stands at the right edge of the depth image (its right bar is out of view): the
+    # frame closes the top, bottom and left of the region behind the person, the border the right
+    scene = framed_mirror_scene(with_frame=True, hole_x_m=0.35, center_m=(1.6, 0.0))
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.1)
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_lateral_edge=False)).verdict == ("real",)
+
+
+def test_a_region_that_only_the_top_of_the_picture_closes_is_no_mirror_image() -> None:
+    # the same frame cut off by the top of the picture: a real person's background (the walls)
+    # leads up to the top border as well, so the top never stands in for the frame
+    v = verdicts_of(framed_mirror_scene(with_frame=True, hole_y_m=0.6, center_m=(0.0, -1.0)))
+    assert v.verdict == ("real",)
+
+
+def test_a_person_at_the_side_of_the_picture_in_the_open_room_is_real() -> None:
+    v = verdicts_of(framed_mirror_scene(with_frame=False, hole_x_m=0.35, center_m=(1.6, 0.0)))
+    assert v.verdict == ("real",) and v.plane_index[0] == 0
 
 
 def test_the_same_person_standing_in_the_open_room_is_real() -> None:

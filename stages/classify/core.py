@@ -577,11 +577,20 @@ def framed_margin_m(
         return None
     z = float(point_m[2])
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
-    status, pixels, nearer, border, sides, frame_z_m = framing(
+    status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, z - float(behind_margin_m(np.float64(z), cfg)), max_pixels,
+        1 if cfg.framed_lateral_edge else 0,
     )
-    if status != 1 or pixels < min_pixels or sides != 0b1111 or border * 10 > nearer:
+    if status != 1 or pixels < min_pixels:
+        return None
+    closed = sides == 0b1111 and border * 10 <= nearer
+    if not closed and cfg.framed_lateral_edge:
+        # A mirror cut off by the left or right edge of the picture: the frame closes the other
+        # three sides. A real person's background leads up the walls to the top of the picture
+        # and along the floor to its bottom, so those borders never stand in for the frame.
+        closed = edges in (0b0100, 0b1000) and (sides | edges) == 0b1111
+    if not closed:
         return None
     return float(frame_z_m) - z
 

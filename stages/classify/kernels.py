@@ -149,8 +149,8 @@ def connects_in_front(
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    frame_z_m, max_pixels,
-):  # -> (status, pixels, nearer, border, sides, frame_z_m): status 1 bounded, 0 not (too big), -1 no seed
+    frame_z_m, max_pixels, edge_sides=0,
+):  # -> (status, pixels, nearer, border, sides, frame_z_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
     step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
@@ -159,7 +159,9 @@ def framing(
     nearer edge (frame, wall, wardrobe door) on every side. Returns the number of blocked neighbours
     nearer than frame_z_m (the frame: in front of the person), of steps off the image border, a 4-bit
     mask of the region's sides (top, bottom, left, right band of its bounding box) that have such a
-    neighbour, and their mean depth; `pixels` is the size of the region walked."""
+    neighbour, and their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit
+    mask of the image borders (top, bottom, left, right) the region reaches. At most `edge_sides`
+    straight paths from the seed may reach the border without meeting the frame."""
     h, w = depth_mm.shape
     best_r, best_c, best_d = -1, -1, 1 << 30
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
@@ -170,10 +172,11 @@ def framing(
                 if d < best_d:
                     best_r, best_c, best_d = r, c, d
     if best_r < 0:
-        return -1, 0, 0, 0, 0, np.nan
+        return -1, 0, 0, 0, 0, np.nan, 0
     # A region closed in by the frame keeps every straight path from the seed to the image border
     # crossing a frame pixel: one path up, down, left or right without one rules the frame out (the
     # common case, a real person, costs four rows and columns instead of a walk over the room).
+    open_paths = 0
     for k in range(4):
         dr = 1 if k == 0 else -1 if k == 1 else 0
         dc = 1 if k == 2 else -1 if k == 3 else 0
@@ -186,14 +189,16 @@ def framing(
             r += dr
             c += dc
         if not blocked:
-            return 0, 0, 0, 0, 0, np.nan
+            open_paths += 1
+            if open_paths > edge_sides:
+                return 0, 0, 0, 0, 0, np.nan, 0
     visited = np.zeros((h, w), np.bool_)
     queue = np.empty(max_pixels, np.int64)
     near_r = np.empty(4 * max_pixels, np.int32)
     near_c = np.empty(4 * max_pixels, np.int32)
     queue[0] = best_r * w + best_c
     visited[best_r, best_c] = True
-    head, tail, nearer, border, near_sum = 0, 1, 0, 0, 0.0
+    head, tail, nearer, border, near_sum, edges = 0, 1, 0, 0, 0.0, 0
     r_min, r_max, c_min, c_max = best_r, best_r, best_c, best_c
     while head < tail:
         index = queue[head]
@@ -207,6 +212,7 @@ def framing(
             cc = c + (1 if k == 2 else -1 if k == 3 else 0)
             if rr < 0 or rr >= h or cc < 0 or cc >= w:
                 border += 1
+                edges |= 1 if rr < 0 else 2 if rr >= h else 4 if cc < 0 else 8
                 continue
             if visited[rr, cc]:
                 continue
@@ -221,7 +227,7 @@ def framing(
                 continue
             visited[rr, cc] = True
             if tail >= max_pixels:
-                return 0, tail, nearer, border, 0, np.nan
+                return 0, tail, nearer, border, 0, np.nan, edges
             queue[tail] = rr * w + cc
             tail += 1
     band_r = max(2, (r_max - r_min) // 8)
@@ -236,4 +242,4 @@ def framing(
             sides |= 4
         if near_c[i] >= c_max - band_c:
             sides |= 8
-    return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan
+    return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
