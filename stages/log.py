@@ -37,6 +37,7 @@ SERIES_MS = "series/ms"
 
 VERDICT_COLORS = {"real": (40, 200, 80), "reflected": (230, 40, 40), "unknown": (240, 200, 40)}
 POINT_GRAY = (110, 110, 110)  # points on no plane
+POINT_RADIUS_M = 0.01
 PLANE_COLORS = {"wall": (90, 140, 255), "floor": (140, 110, 70), "ceiling": (200, 200, 200)}
 ANNOTATIONS = [
     (0, "other", (0, 0, 0, 0)),
@@ -125,6 +126,7 @@ class RerunLogger:
         self.stream.log("/", rr.ViewCoordinates.RDF, static=True)
         self.stream.log(LAYOUT_IMAGE, rr.AnnotationContext(ANNOTATIONS), static=True)
         self._calibrated = False
+        self._depth_shape: tuple[int, int] | None = None
         self._stages: tuple[str, ...] | None = None
         self._tracks_logged: set[int] = set()
 
@@ -179,17 +181,27 @@ class RerunLogger:
                                            mat3x3=depth_from_color.rotation), static=True)
         s.log(COLOR_IMAGE, rr.Pinhole(focal_length=[c.fx, c.fy], principal_point=[c.cx, c.cy],
                                       width=c.width, height=c.height, image_plane_distance=0.3), static=True)
+        # What is the same on every frame is logged once, static (it then holds on every frame):
+        # the depth image's size, type and metre scale, the cloud's point size. Per frame only what
+        # changes (each static component costs ~0.1-0.2 ms a frame in Rerun's Python layer).
+        depth_format = rr.components.ImageFormat(width=d.width, height=d.height, channel_datatype="U16")
+        s.log(DEPTH_IMAGE, rr.DepthImage.from_fields(format=depth_format, meter=1000.0), static=True)
+        self._depth_shape = (d.height, d.width)
+        s.log(POINTS, rr.Points3D.from_fields(radii=POINT_RADIUS_M), static=True)
 
     def _log_images(self, frame: Frame) -> None:
         s = self.stream
         if frame.color is not None:
             if frame.color.encoding in ("jpeg", "png"):
-                media = "image/jpeg" if frame.color.encoding == "jpeg" else "image/png"
-                s.log(COLOR_IMAGE, rr.EncodedImage(contents=frame.color.data, media_type=media))
+                # the bytes as recorded; the viewer tells JPEG from PNG by their first bytes
+                s.log(COLOR_IMAGE, rr.EncodedImage.from_fields(blob=frame.color.data))
             else:
                 s.log(COLOR_IMAGE, rr.Image(frame.color.decode(), color_model="BGR"))
         if frame.depth_mm is not None:
-            s.log(DEPTH_IMAGE, rr.DepthImage(frame.depth_mm, meter=1000.0))
+            # format and metre scale are static (calibration); a depth image that does not match
+            # its camera_info's size cannot be drawn with them and is left out of the log
+            if frame.depth_mm.shape == self._depth_shape:
+                s.log(DEPTH_IMAGE, rr.DepthImage.from_fields(buffer=frame.depth_mm.tobytes()))
             self._log_points(frame)
         labels = frame.layout_labels(self.cfg.layout_threshold)
         if labels is not None:
@@ -209,7 +221,7 @@ class RerunLogger:
             for plane in frame.planes:
                 grid[plane.mask[::stride, ::stride].ravel()] = PLANE_COLORS.get(plane.label, (255, 0, 255))
             colors = grid[valid]
-        self.stream.log(POINTS, rr.Points3D(points, colors=colors, radii=0.01))
+        self.stream.log(POINTS, rr.Points3D(points, colors=colors))  # radius: static, at calibration
 
     def _log_boxes(self, frame: Frame) -> None:
         detections = frame.detections
@@ -222,7 +234,8 @@ class RerunLogger:
             margin = float(verdicts.margin_m[index]) if verdicts is not None else float("nan")
             labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
             colors.append(VERDICT_COLORS[verdict])
-        self.stream.log(BOXES, rr.Boxes2D(array=detections.boxes.reshape(-1, 4), array_format=rr.Box2DFormat.XYXY,
+        xyxy = detections.boxes.reshape(-1, 4)
+        self.stream.log(BOXES, rr.Boxes2D(centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2, half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
                                           labels=labels, colors=np.asarray(colors, np.uint8).reshape(-1, 3)))
 
     def _log_planes(self, frame: Frame) -> None:

@@ -31,6 +31,18 @@ def rrd_entities(path: Path) -> dict[str, int]:
     return rows
 
 
+def rrd_static_components(path: Path) -> dict[str, set[str]]:
+    """Entity path -> the components logged static (they hold on every frame)."""
+    import rerun as rr
+
+    components: dict[str, set[str]] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.is_static:
+            names = {n for n in chunk.to_record_batch().schema.names if ":" in n}
+            components.setdefault(str(chunk.entity_path), set()).update(names)
+    return components
+
+
 @pytest.fixture
 def two_recordings(tmp_path: Path) -> list[Path]:
     return [
@@ -61,6 +73,9 @@ def test_run_writes_design_columns_and_rrd(tmp_path: Path, two_recordings: list[
     assert entities["/world/depth_camera/depth"] == 6
     assert entities["/world/color_camera/image/detections"] == 6
     assert entities["/world/points"] == 6
+    static = rrd_static_components(out / "a_ros2.rrd")  # logged once, not per frame
+    assert {"DepthImage:meter", "DepthImage:format"} <= static["/world/depth_camera/depth"]
+    assert "Points3D:radii" in static["/world/points"]
     assert not (out / "a_ros2.rrd.tmp").exists()
 
 
@@ -109,3 +124,33 @@ def test_heavy_parts_every_nth_frame_boxes_always(tmp_path: Path) -> None:
     assert entities["/world/color_camera/image"] == 3  # frames 0, 3, 6
     assert entities["/world/depth_camera/depth"] == 3
     assert entities["/world/color_camera/image/detections"] == 7
+
+
+def test_rrd_holds_the_recorded_depth_and_color_bytes(tmp_path: Path) -> None:
+    # per frame only the depth buffer and the JPEG bytes are logged; the depth's format and metre
+    # scale are static: the two together give back the recorded depth, read through Rerun's API
+    import numpy as np
+    import rerun as rr
+
+    from recordings.reader import DecodeConfig, RecordingReport, read_frames
+
+    path = write_recording(tmp_path / "in" / "h" / "r.mcap", frames=3, detection_counts=[1, 1, 1])
+    frames = list(read_frames(path, DecodeConfig(), RecordingReport(path)))
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-layout", "--no-progress"]) == 0
+    buffers, blobs, depth_format = [], [], None
+    for chunk in rr.chunk.RrdReader(out / "r.rrd").stream():
+        batch = chunk.to_record_batch()
+        if str(chunk.entity_path) == "/world/depth_camera/depth":
+            if chunk.is_static:
+                depth_format = batch.column("DepthImage:format").to_pylist()[0][0]
+            else:
+                buffers += batch.column("DepthImage:buffer").to_pylist()
+        if str(chunk.entity_path) == "/world/color_camera/image" and not chunk.is_static:
+            blobs += batch.column("EncodedImage:blob").to_pylist()
+    assert depth_format is not None and (depth_format["height"], depth_format["width"]) == frames[0].depth_mm.shape
+    assert len(buffers) == len(blobs) == 3
+    for frame, buffer, blob in zip(frames, buffers, blobs):
+        depth = np.asarray(buffer[0], np.uint8).view(np.uint16).reshape(frames[0].depth_mm.shape)
+        np.testing.assert_array_equal(depth, frame.depth_mm)
+        assert bytes(blob[0]) == frame.color.data
