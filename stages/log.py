@@ -37,7 +37,10 @@ SERIES_MS = "series/ms"
 
 VERDICT_COLORS = {"real": (40, 200, 80), "reflected": (230, 40, 40), "unknown": (240, 200, 40)}
 POINT_GRAY = (110, 110, 110)  # points on no plane
+PAIR_COLOR = (230, 40, 230)
 POINT_RADIUS_M = 0.01
+PERSON_RADIUS_M = 0.05
+LINE_RADIUS_M = 0.01
 PLANE_COLORS = {"wall": (90, 140, 255), "floor": (140, 110, 70), "ceiling": (200, 200, 200)}
 ANNOTATIONS = [
     (0, "other", (0, 0, 0, 0)),
@@ -45,6 +48,18 @@ ANNOTATIONS = [
     (LABEL_FLOOR, "floor", (140, 110, 70, 255)),
     (LABEL_CEILING, "ceiling", (200, 200, 200, 255)),
 ]
+
+
+def _rgba(rgb: tuple[int, int, int]) -> int:
+    """0xRRGGBBAA, opaque: Rerun's colour component as is (its fast path; tuples are converted
+    one by one in Python)."""
+    r, g, b = rgb
+    return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
+VERDICT_RGBA = {verdict: _rgba(rgb) for verdict, rgb in VERDICT_COLORS.items()}
+PLANE_RGBA = {label: _rgba(rgb) for label, rgb in PLANE_COLORS.items()}
+OTHER_PLANE_RGBA = _rgba((255, 0, 255))
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,6 +203,10 @@ class RerunLogger:
         s.log(DEPTH_IMAGE, rr.DepthImage.from_fields(format=depth_format, meter=1000.0), static=True)
         self._depth_shape = (d.height, d.width)
         s.log(POINTS, rr.Points3D.from_fields(radii=POINT_RADIUS_M), static=True)
+        s.log(PERSONS, rr.Points3D.from_fields(radii=PERSON_RADIUS_M), static=True)
+        s.log(PLANES, rr.LineStrips3D.from_fields(radii=LINE_RADIUS_M), static=True)
+        s.log(PAIRS, rr.LineStrips3D.from_fields(radii=LINE_RADIUS_M, colors=np.array([_rgba(PAIR_COLOR)], np.uint32)),
+              static=True)
 
     def _log_images(self, frame: Frame) -> None:
         s = self.stream
@@ -215,11 +234,11 @@ class RerunLogger:
         valid = np.flatnonzero(depth)  # k
         rays = _decimated_rays(frame.depth_intrinsics, stride)[valid]  # kx3
         points = rays * (depth[valid] * np.float32(1e-3))[:, None]  # kx3, float32
-        colors: npt.NDArray[np.uint8] | tuple[int, int, int] = POINT_GRAY
+        colors = np.array([_rgba(POINT_GRAY)], np.uint32)
         if frame.planes:
-            grid = np.full(depth.shape + (3,), POINT_GRAY, np.uint8)  # nx3
+            grid = np.full(depth.shape, colors[0], np.uint32)  # n
             for plane in frame.planes:
-                grid[plane.mask[::stride, ::stride].ravel()] = PLANE_COLORS.get(plane.label, (255, 0, 255))
+                grid[plane.mask[::stride, ::stride].ravel()] = PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA)
             colors = grid[valid]
         self.stream.log(POINTS, rr.Points3D(points, colors=colors))  # radius: static, at calibration
 
@@ -233,18 +252,18 @@ class RerunLogger:
             verdict = verdicts.verdict[index] if verdicts is not None else "unknown"
             margin = float(verdicts.margin_m[index]) if verdicts is not None else float("nan")
             labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
-            colors.append(VERDICT_COLORS[verdict])
+            colors.append(VERDICT_RGBA[verdict])
         xyxy = detections.boxes.reshape(-1, 4)
         self.stream.log(BOXES, rr.Boxes2D(centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2, half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
-                                          labels=labels, colors=np.asarray(colors, np.uint8).reshape(-1, 3)))
+                                          labels=labels, colors=np.array(colors, np.uint32)))
 
     def _log_planes(self, frame: Frame) -> None:
         if frame.planes is None:
             return
         strips = [_rect_outline(plane.extent_m) for plane in frame.planes]
-        colors = [PLANE_COLORS.get(plane.label, (255, 0, 255)) for plane in frame.planes]
+        colors = np.array([PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA) for plane in frame.planes], np.uint32)
         labels = [f"{plane.label} {i}" for i, plane in enumerate(frame.planes)]
-        self.stream.log(PLANES, rr.LineStrips3D(strips, colors=colors, labels=labels, radii=0.01))
+        self.stream.log(PLANES, rr.LineStrips3D(strips, colors=colors, labels=labels))  # radius: static
 
     def _log_persons(self, frame: Frame) -> None:
         verdicts = frame.verdicts
@@ -252,13 +271,13 @@ class RerunLogger:
             return
         points = verdicts.point_m.reshape(-1, 3)
         known = ~np.isnan(points).any(axis=1)
-        colors = np.asarray([VERDICT_COLORS[v] for v in verdicts.verdict], np.uint8).reshape(-1, 3)
+        colors = np.array([VERDICT_RGBA[v] for v in verdicts.verdict], np.uint32)
         labels = [f"d{i} {v}" for i, v in enumerate(verdicts.verdict)]
-        self.stream.log(PERSONS, rr.Points3D(points[known], colors=colors[known], radii=0.05,
-                                             labels=[labels[i] for i in np.flatnonzero(known)]))
+        self.stream.log(PERSONS, rr.Points3D(points[known], colors=colors[known],
+                                             labels=[labels[i] for i in np.flatnonzero(known)]))  # radius: static
         links = [np.stack([points[i], points[j]]) for i, j in enumerate(verdicts.pair_index.tolist())
                  if j >= 0 and known[i] and known[j]]
-        self.stream.log(PAIRS, rr.LineStrips3D(links, colors=(230, 40, 230), radii=0.01))
+        self.stream.log(PAIRS, rr.LineStrips3D(links))  # colour and radius: static
         for index, margin in enumerate(verdicts.margin_m.tolist()):
             if not math.isnan(margin):
                 track = int(verdicts.track_id[index])

@@ -138,7 +138,7 @@ def test_rrd_holds_the_recorded_depth_and_color_bytes(tmp_path: Path) -> None:
     frames = list(read_frames(path, DecodeConfig(), RecordingReport(path)))
     out = tmp_path / "out"
     assert main(["run", str(path), "--out", str(out), "--no-layout", "--no-progress"]) == 0
-    buffers, blobs, depth_format = [], [], None
+    buffers, blobs, box_colors, depth_format = [], [], [], None
     for chunk in rr.chunk.RrdReader(out / "r.rrd").stream():
         batch = chunk.to_record_batch()
         if str(chunk.entity_path) == "/world/depth_camera/depth":
@@ -148,9 +148,12 @@ def test_rrd_holds_the_recorded_depth_and_color_bytes(tmp_path: Path) -> None:
                 buffers += batch.column("DepthImage:buffer").to_pylist()
         if str(chunk.entity_path) == "/world/color_camera/image" and not chunk.is_static:
             blobs += batch.column("EncodedImage:blob").to_pylist()
+        if str(chunk.entity_path) == "/world/color_camera/image/detections":
+            box_colors += batch.column("Boxes2D:colors").to_pylist()
     assert depth_format is not None and (depth_format["height"], depth_format["width"]) == frames[0].depth_mm.shape
     assert len(buffers) == len(blobs) == 3
     for frame, buffer, blob in zip(frames, buffers, blobs):
         depth = np.asarray(buffer[0], np.uint8).view(np.uint16).reshape(frames[0].depth_mm.shape)
         np.testing.assert_array_equal(depth, frame.depth_mm)
         assert bytes(blob[0]) == frame.color.data
+    assert box_colors == [[0xF0C828FF]] * 3  # no layout: every box `unknown`, yellow (240, 200, 40)

@@ -70,7 +70,7 @@ def warm_up() -> None:
         depth = np.full((8, 8), 2000, np.uint16)
         depth.setflags(write=writeable)
         connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 16)
-        framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16, 0)
+        framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16, 0b1100)
 
 
 def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:

@@ -580,7 +580,7 @@ def framed_margin_m(
     status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, z - float(behind_margin_m(np.float64(z), cfg)), max_pixels,
-        1 if cfg.framed_lateral_edge else 0,
+        0b1100 if cfg.framed_lateral_edge else 0,
     )
     if status != 1 or pixels < min_pixels:
         return None

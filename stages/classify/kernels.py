@@ -149,7 +149,7 @@ def connects_in_front(
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    frame_z_m, max_pixels, edge_sides=0,
+    frame_z_m, max_pixels, open_sides,
 ):  # -> (status, pixels, nearer, border, sides, frame_z_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
@@ -160,8 +160,9 @@ def framing(
     nearer than frame_z_m (the frame: in front of the person), of steps off the image border, a 4-bit
     mask of the region's sides (top, bottom, left, right band of its bounding box) that have such a
     neighbour, and their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit
-    mask of the image borders (top, bottom, left, right) the region reaches. At most `edge_sides`
-    straight paths from the seed may reach the border without meeting the frame."""
+    mask of the image borders (top, bottom, left, right) the region reaches. One straight path from
+    the seed may reach the border without meeting the frame if that border is in the `open_sides`
+    mask and the region reaches it (it ran through the region, not through pixels without depth)."""
     h, w = depth_mm.shape
     best_r, best_c, best_d = -1, -1, 1 << 30
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
@@ -176,7 +177,7 @@ def framing(
     # A region closed in by the frame keeps every straight path from the seed to the image border
     # crossing a frame pixel: one path up, down, left or right without one rules the frame out (the
     # common case, a real person, costs four rows and columns instead of a walk over the room).
-    open_paths = 0
+    open_mask = 0
     for k in range(4):
         dr = 1 if k == 0 else -1 if k == 1 else 0
         dc = 1 if k == 2 else -1 if k == 3 else 0
@@ -189,9 +190,10 @@ def framing(
             r += dr
             c += dc
         if not blocked:
-            open_paths += 1
-            if open_paths > edge_sides:
+            side = 2 if k == 0 else 1 if k == 1 else 8 if k == 2 else 4
+            if open_mask != 0 or side & open_sides == 0:
                 return 0, 0, 0, 0, 0, np.nan, 0
+            open_mask = side
     visited = np.zeros((h, w), np.bool_)
     queue = np.empty(max_pixels, np.int64)
     near_r = np.empty(4 * max_pixels, np.int32)
@@ -230,6 +232,8 @@ def framing(
                 return 0, tail, nearer, border, 0, np.nan, edges
             queue[tail] = rr * w + cc
             tail += 1
+    if open_mask & ~edges:
+        return 0, tail, nearer, border, 0, np.nan, edges
     band_r = max(2, (r_max - r_min) // 8)
     band_c = max(2, (c_max - c_min) // 8)
     sides = 0
