@@ -12,7 +12,8 @@ the depth window that can project into the box.
 Distortion is ignored: the topics Mirage reads (`image_depth_rect`, `image_color_rect`) are
 rectified, i.e. already undistorted to the pinhole K.
 
-Pure numpy; `load_iai_kinect2_calib` reads iai_kinect2's calibration folder (OpenCV YAML).
+Numpy, and one small numba kernel for a box's depth window (a few points: plain float arithmetic,
+which Python would run ~3x slower); `load_iai_kinect2_calib` reads iai_kinect2's calibration folder (OpenCV YAML).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import numpy.typing as npt
+from numba import njit
 
 from recordings.frame import Intrinsics, Transform
 from recordings.geometry import pixel_rays
@@ -50,8 +52,9 @@ class Registration:
     b_u: float
     b_v: float
     b_w: float
-    depth_from_color_rotation: tuple[tuple[float, float, float], ...]  # 3x3, as floats
-    depth_from_color_translation_m: tuple[float, float, float]
+    box_constants: npt.NDArray[np.float64]
+    """(22,) color fx fy cx cy, depth fx fy cx cy width height, then the depth-from-color rotation
+    (row-major) and translation: what `_box_window` needs to map a color box into the depth image."""
 
     def color_pixels(
         self, depth_mm: npt.NDArray[np.uint16]
@@ -86,61 +89,18 @@ class Registration:
 
         Each box corner's preimage over depth is a segment of its epipolar line, so the
         bounding rectangle of the segments' end points bounds the whole preimage."""
-        corners = _finite_corners(box)
-        if corners is None:
-            return None
-        us: list[float] = []
-        vs: list[float] = []
-        for z_m in DEPTH_RANGE_M:
-            projected = self._corners_in_depth(corners, z_m)
-            if projected is None:
-                return self._whole_image()
-            us += projected[0]
-            vs += projected[1]
-        di = self.depth_intrinsics
-        c0 = max(math.floor(min(us)) - 1, 0)
-        c1 = min(math.ceil(max(us)) + 2, di.width)
-        r0 = max(math.floor(min(vs)) - 1, 0)
-        r1 = min(math.ceil(max(vs)) + 2, di.height)
-        if r1 <= r0 or c1 <= c0:
-            return None
-        return r0, r1, c0, c1
+        window = _box_window(self.box_constants, *_box_floats(box), DEPTH_RANGE_M[0], DEPTH_RANGE_M[1], 1, 2)
+        if window[0] == -2:
+            return self._whole_image()
+        return None if window[0] < 0 else window
 
     def depth_box(
         self, box: npt.NDArray[np.floating], z_m: float
     ) -> tuple[int, int, int, int] | None:
         """Color box -> the depth-image window (r0, r1, c0, c1) it covers if the scene were at
         depth z_m (for boxes whose own depth is missing); None if degenerate or outside."""
-        corners = _finite_corners(box)
-        projected = None if corners is None else self._corners_in_depth(corners, z_m)
-        if projected is None:
-            return None
-        us, vs = projected
-        di = self.depth_intrinsics
-        c0, c1 = max(math.floor(min(us)), 0), min(math.ceil(max(us)) + 1, di.width)
-        r0, r1 = max(math.floor(min(vs)), 0), min(math.ceil(max(vs)) + 1, di.height)
-        if r1 <= r0 or c1 <= c0:
-            return None
-        return r0, r1, c0, c1
-
-    def _corners_in_depth(
-        self, corners: tuple[tuple[float, float], ...], z_m: float
-    ) -> tuple[list[float], list[float]] | None:
-        """Depth-image (u's, v's) of color pixels if the scene were at depth z_m along their rays;
-        None if one lands behind the depth camera. Plain floats: a few points are far cheaper than
-        numpy calls."""
-        ci, di = self.color_intrinsics, self.depth_intrinsics
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self.depth_from_color_rotation
-        t0, t1, t2 = self.depth_from_color_translation_m
-        us, vs = [], []
-        for x, y in corners:
-            px, py = (x - ci.cx) / ci.fx * z_m, (y - ci.cy) / ci.fy * z_m
-            dz = r20 * px + r21 * py + r22 * z_m + t2
-            if dz <= 1e-6:
-                return None
-            us.append(di.fx * (r00 * px + r01 * py + r02 * z_m + t0) / dz + di.cx)
-            vs.append(di.fy * (r10 * px + r11 * py + r12 * z_m + t1) / dz + di.cy)
-        return us, vs
+        window = _box_window(self.box_constants, *_box_floats(box), float(z_m), float(z_m), 0, 1)
+        return None if window[0] < 0 else window
 
     def _whole_image(self) -> tuple[int, int, int, int]:
         return 0, self.depth_intrinsics.height, 0, self.depth_intrinsics.width
@@ -177,12 +137,50 @@ class Registration:
         return points_m, flat_index
 
 
-def _finite_corners(box: npt.NDArray[np.floating]) -> tuple[tuple[float, float], ...] | None:
-    """A color box's four corners as plain floats; None if it is degenerate (nan, empty)."""
+def _box_constants(color: Intrinsics, depth: Intrinsics, depth_from_color_rotation: npt.NDArray[np.float64],
+                   depth_from_color_translation_m: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    constants = np.array([color.fx, color.fy, color.cx, color.cy, depth.fx, depth.fy, depth.cx, depth.cy,
+                          depth.width, depth.height, *depth_from_color_rotation.ravel(),
+                          *depth_from_color_translation_m], np.float64)
+    constants.setflags(write=False)
+    return constants
+
+
+def _box_floats(box: npt.NDArray[np.floating]) -> tuple[float, float, float, float]:
     x0, y0, x1, y1 = (float(v) for v in box)
+    return x0, y0, x1, y1
+
+
+@njit(cache=True, nogil=True)
+def _box_window(k, x0, y0, x1, y1, z_near_m, z_far_m, pad_low, pad_high):
+    """The depth-image window (r0, r1, c0, c1), half-open, of the color box's four corners seen at
+    depths z_near_m and z_far_m along their rays (the bounding rectangle of the end points of the
+    corners' epipolar segments bounds every depth pixel that can project into the box), widened by
+    pad_low / pad_high pixels. (-1, ...) for a degenerate box (nan, empty) or an empty window,
+    (-2, ...) when a corner lands behind the depth camera (the caller takes the whole image)."""
     if not (math.isfinite(x0 + y0 + x1 + y1) and x1 > x0 and y1 > y0):
-        return None
-    return (x0, y0), (x1, y0), (x0, y1), (x1, y1)
+        return -1, 0, 0, 0
+    cfx, cfy, ccx, ccy, dfx, dfy, dcx, dcy, width, height = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8], k[9]
+    u_min, u_max, v_min, v_max = math.inf, -math.inf, math.inf, -math.inf
+    for z_m in (z_near_m, z_far_m):
+        for corner in range(4):
+            x = x0 if corner % 2 == 0 else x1
+            y = y0 if corner < 2 else y1
+            px, py = (x - ccx) / cfx * z_m, (y - ccy) / cfy * z_m
+            dz = k[16] * px + k[17] * py + k[18] * z_m + k[21]
+            if dz <= 1e-6:
+                return -2, 0, 0, 0
+            u = dfx * (k[10] * px + k[11] * py + k[12] * z_m + k[19]) / dz + dcx
+            v = dfy * (k[13] * px + k[14] * py + k[15] * z_m + k[20]) / dz + dcy
+            u_min, u_max = min(u_min, u), max(u_max, u)
+            v_min, v_max = min(v_min, v), max(v_max, v)
+    c0 = max(math.floor(u_min) - pad_low, 0)
+    c1 = min(math.ceil(u_max) + pad_high, int(width))
+    r0 = max(math.floor(v_min) - pad_low, 0)
+    r1 = min(math.ceil(v_max) + pad_high, int(height))
+    if r1 <= r0 or c1 <= c0:
+        return -1, 0, 0, 0
+    return r0, r1, c0, c1
 
 
 def window_stride(rows: int, cols: int, max_pixels: int) -> int:
@@ -237,8 +235,7 @@ def registration_for(
         b_u=float(ci.fx * translation[0] + ci.cx * translation[2]),
         b_v=float(ci.fy * translation[1] + ci.cy * translation[2]),
         b_w=float(translation[2]),
-        depth_from_color_rotation=tuple(tuple(float(v) for v in row) for row in rotation.T),
-        depth_from_color_translation_m=tuple(float(v) for v in -rotation.T @ translation),
+        box_constants=_box_constants(color_intrinsics, depth_intrinsics, rotation.T, -rotation.T @ translation),
     )
     if len(_CACHE) >= 16:
         _CACHE.pop(next(iter(_CACHE)))

@@ -119,3 +119,34 @@ def test_bad_transform_shape_is_an_error() -> None:
     with pytest.raises(ValueError, match="3x3 rotation and a 3-vector"):
         registration_for(Intrinsics.kinect2_depth(), Intrinsics.kinect2_color(),
                          Transform(np.eye(2), np.zeros(3)))
+
+
+def color_to_depth_by_hand(x: float, y: float, z: float) -> tuple[float, float]:
+    """Color pixel (x, y) with its point at depth z (color camera) -> depth pixel, from the files:
+    back-project with K_color, X_ir = R X_color + t, project with K_ir."""
+    fx, fy, cx, cy = COLOR_K
+    x_color = [(x - cx) / fx * z, (y - cy) / fy * z, z]
+    x_ir = [sum(R_IR_FROM_COLOR[i][j] * x_color[j] for j in range(3)) + T_IR_FROM_COLOR[i] for i in range(3)]
+    fx, fy, cx, cy = IR_K
+    return fx * x_ir[0] / x_ir[2] + cx, fy * x_ir[1] / x_ir[2] + cy
+
+
+def test_depth_box_is_the_boxs_corners_seen_at_that_depth() -> None:
+    import math
+
+    depth, color, color_from_depth = load_iai_kinect2_calib(CALIB / SERIAL)
+    registration = registration_for(depth, color, color_from_depth)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        x0, y0 = rng.uniform(200, 1500), rng.uniform(100, 800)
+        box = np.array([x0, y0, x0 + rng.uniform(5, 300), y0 + rng.uniform(5, 250)], np.float32)
+        z = float(rng.uniform(0.8, 6.0))
+        corners = [color_to_depth_by_hand(float(x), float(y), z) for x in box[[0, 2]] for y in box[[1, 3]]]
+        us, vs = [c[0] for c in corners], [c[1] for c in corners]
+        expected = (max(math.floor(min(vs)), 0), min(math.ceil(max(vs)) + 1, 424),
+                    max(math.floor(min(us)), 0), min(math.ceil(max(us)) + 1, 512))
+        window = registration.depth_box(box, z)
+        assert window is not None and np.allclose(window, expected, atol=1)  # +-1 px: rounding at a pixel edge
+    assert registration.depth_box(np.array([10.0, 10.0, 10.0, 50.0]), 2.0) is None  # empty box
+    assert registration.depth_box(np.array([np.nan, 10.0, 20.0, 50.0]), 2.0) is None
+    assert registration.depth_window(np.array([5000.0, 5000.0, 5100.0, 5100.0])) is None  # sees no depth pixel

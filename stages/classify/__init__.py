@@ -62,6 +62,7 @@ def warm_up() -> None:
     """Compiles (or loads from numba's cache) the verdict's kernels, so the first frame is not slow."""
     import numpy as np
 
+    from recordings.registration import _box_window
     from stages.classify.kernels import connects_in_front, framing
 
     rays = np.ones((8, 8, 3), np.float32)
@@ -71,6 +72,9 @@ def warm_up() -> None:
         depth.setflags(write=writeable)
         connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 16)
         framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16, 0b1100)
+    constants = np.ones(22)
+    constants.setflags(write=False)  # as Registration.box_constants
+    _box_window(constants, 0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1, 2)
 
 
 def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
