@@ -157,3 +157,16 @@ def test_rrd_holds_the_recorded_depth_and_color_bytes(tmp_path: Path) -> None:
         np.testing.assert_array_equal(depth, frame.depth_mm)
         assert bytes(blob[0]) == frame.color.data
     assert box_colors == [[0xF0C828FF]] * 3  # no layout: every box `unknown`, yellow (240, 200, 40)
+
+
+def test_classify_options_reach_the_config() -> None:
+    from pipeline.cli import build_parser
+    from pipeline.commands.run import build_config
+
+    def classify_of(*flags: str):
+        return build_config(build_parser().parse_args(["run", "in", "--out", "out", *flags])).classify
+
+    default = classify_of()
+    assert default.rule == "extent" and default.opening_check and not default.framed_lateral_edge
+    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--framed-side-border")
+    assert chosen.rule == "infinite" and not chosen.opening_check and chosen.framed_lateral_edge

@@ -34,6 +34,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-opening-check", action="store_true",
                    help="extent rule: keep 'reflected' for people whose floor continues into the room "
                         "(seen through a door), see ClassifyConfig.opening_check")
+    p.add_argument("--framed-side-border", action="store_true",
+                   help="framed check: the left or right border of the picture may close one side of the region "
+                        "behind a person (a mirror cut off by the field of view); slower, see "
+                        "ClassifyConfig.framed_lateral_edge")
     p.add_argument("--smooth-window", type=int, default=0,
                    help="smooth verdicts along each track over this many frames (majority); 0: off")
     p.add_argument("--rerun", default="save", help="save (DIR/<recording>.rrd) | spawn | connect[=URL] | off")
@@ -83,7 +87,8 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
                               reuse=not args.no_layout_reuse)
         planes = PlanesConfig()
         classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
-                                  opening_check=not args.no_opening_check)
+                                  opening_check=not args.no_opening_check,
+                                  framed_lateral_edge=args.framed_side_border)
     rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,
                           rerun=rerun, threads=args.threads)

@@ -97,10 +97,12 @@ class ClassifyConfig:
     everywhere. The region must hold at least min_support_fraction of the box's area (in depth
     pixels): a speck of a body walled in by nearer furniture is not a mirror's image. Such a verdict
     has plane -1 and margin_m = the frame's mean depth minus the person's."""
-    framed_lateral_edge: bool = True
+    framed_lateral_edge: bool = False
     """Framed check: the left or right border of the picture may close the region in place of the
     frame (a free-standing or wardrobe mirror cut off by the field of view); the top and bottom
-    never do (a real person's background leads up the walls and along the floor to them)."""
+    never do (a real person's background leads up the walls and along the floor to them). Off by
+    default: on seed 101 it flags 11.8 points more reflections (none more on seed 202 or held-out),
+    but every person near a side border then costs a walk over the room (classify +50-75 % there)."""
     framed_max_fraction: float = 0.25
     """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
     min_support_fraction: float = 0.2
