@@ -60,6 +60,8 @@ def _rgba(rgb: tuple[int, int, int]) -> int:
 VERDICT_RGBA = {verdict: _rgba(rgb) for verdict, rgb in VERDICT_COLORS.items()}
 PLANE_RGBA = {label: _rgba(rgb) for label, rgb in PLANE_COLORS.items()}
 OTHER_PLANE_RGBA = _rgba((255, 0, 255))
+POINT_RGBA = _rgba(POINT_GRAY)
+PAIR_RGBA = _rgba(PAIR_COLOR)
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,7 +207,7 @@ class RerunLogger:
         s.log(POINTS, rr.Points3D.from_fields(radii=POINT_RADIUS_M), static=True)
         s.log(PERSONS, rr.Points3D.from_fields(radii=PERSON_RADIUS_M), static=True)
         s.log(PLANES, rr.LineStrips3D.from_fields(radii=LINE_RADIUS_M), static=True)
-        s.log(PAIRS, rr.LineStrips3D.from_fields(radii=LINE_RADIUS_M, colors=np.array([_rgba(PAIR_COLOR)], np.uint32)),
+        s.log(PAIRS, rr.LineStrips3D.from_fields(radii=LINE_RADIUS_M, colors=np.array([PAIR_RGBA], np.uint32)),
               static=True)
 
     def _log_images(self, frame: Frame) -> None:
@@ -234,9 +236,9 @@ class RerunLogger:
         valid = np.flatnonzero(depth)  # k
         rays = _decimated_rays(frame.depth_intrinsics, stride)[valid]  # kx3
         points = rays * (depth[valid] * np.float32(1e-3))[:, None]  # kx3, float32
-        colors = np.array([_rgba(POINT_GRAY)], np.uint32)
+        colors = np.array([POINT_RGBA], np.uint32)
         if frame.planes:
-            grid = np.full(depth.shape, colors[0], np.uint32)  # n
+            grid = np.full(depth.shape, POINT_RGBA, np.uint32)  # n
             for plane in frame.planes:
                 grid[plane.mask[::stride, ::stride].ravel()] = PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA)
             colors = grid[valid]

@@ -62,7 +62,8 @@ def warm_up() -> None:
     """Compiles (or loads from numba's cache) the verdict's kernels, so the first frame is not slow."""
     import numpy as np
 
-    from recordings.registration import _box_window
+    from recordings.frame import Intrinsics, Transform
+    from recordings.registration import registration_for
     from stages.classify.kernels import connects_in_front, framing
 
     rays = np.ones((8, 8, 3), np.float32)
@@ -72,9 +73,8 @@ def warm_up() -> None:
         depth.setflags(write=writeable)
         connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 16)
         framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16, 0b1100)
-    constants = np.ones(22)
-    constants.setflags(write=False)  # as Registration.box_constants
-    _box_window(constants, 0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1, 2)
+    kinect = registration_for(Intrinsics.kinect2_depth(), Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth())
+    kinect.depth_window(np.array([900.0, 500.0, 1000.0, 600.0]))  # the box-window kernel
 
 
 def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
