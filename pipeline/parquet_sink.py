@@ -92,8 +92,11 @@ class _TableWriter:
         self.tmp_path.replace(self.path)
 
     def discard(self) -> None:
-        self.writer.close()
+        """Remove what this writer wrote, renamed or not."""
+        if self.writer.is_open:
+            self.writer.close()
         self.tmp_path.unlink(missing_ok=True)
+        self.path.unlink(missing_ok=True)
 
 
 def _nan_to_none(value: float) -> float | None:
@@ -105,11 +108,16 @@ class ParquetSink:
 
     def __init__(self, out_dir: Path, household: str, unit: str, row_group_rows: int = 4096) -> None:
         """`unit` names the files: the recording, or `<recording>.wNNNN` for a window of one."""
-        self.detections = _TableWriter(out_dir / "detections" / household / f"{unit}.parquet",
-                                       DETECTION_SCHEMA, row_group_rows)
-        self.frames = _TableWriter(out_dir / "frames" / household / f"{unit}.parquet",
-                                   FRAME_SCHEMA, row_group_rows)
+        detections_path, frames_path = self.paths(out_dir, household, unit)
+        self.detections = _TableWriter(detections_path, DETECTION_SCHEMA, row_group_rows)
+        self.frames = _TableWriter(frames_path, FRAME_SCHEMA, row_group_rows)
         self.detection_rows = 0
+
+    @staticmethod
+    def paths(out_dir: Path, household: str, unit: str) -> tuple[Path, Path]:
+        """The unit's detections and frames files."""
+        return (out_dir / "detections" / household / f"{unit}.parquet",
+                out_dir / "frames" / household / f"{unit}.parquet")
 
     def __enter__(self) -> ParquetSink:
         return self

@@ -116,6 +116,30 @@ def _manifest_path(out_dir: Path, household: str, recording: str) -> Path:
     return out_dir / MANIFEST / household / f"{recording}.json"
 
 
+@dataclass(frozen=True)
+class _UnitOutputs:
+    """Every file a unit writes, so an interrupted unit leaves none behind (wherever it was stopped:
+    opening a sink, writing, renaming, or writing its manifest)."""
+
+    detections: Path
+    frames: Path
+    rrd: Path | None  # mode save only
+    manifest: Path
+
+    def remove(self) -> None:
+        for final in (self.detections, self.frames, self.rrd, self.manifest):
+            if final is None:
+                continue
+            final.unlink(missing_ok=True)
+            final.with_name(final.name + ".tmp").unlink(missing_ok=True)
+
+
+def _unit_outputs(out_dir: Path, household: str, unit: str, rerun_mode: str) -> _UnitOutputs:
+    detections, frames = ParquetSink.paths(out_dir, household, unit)
+    rrd = out_dir / f"{unit}.rrd" if rerun_mode == "save" else None
+    return _UnitOutputs(detections, frames, rrd, _manifest_path(out_dir, household, unit))
+
+
 def _write_atomic(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -163,46 +187,51 @@ def run_recording(
     result = RecordingResult(recording=path.stem, household=household, path=str(path), status="complete",
                              unit=unit.name, config=config_fingerprint(cfg))
     verdicts: Counter[str] = Counter()
+    outputs = _unit_outputs(out_dir, household, unit.name, cfg.rerun.mode)
     logger = None
-    if cfg.rerun.mode != "off":
-        from stages.log import RerunLogger
-
-        logger = RerunLogger(cfg.rerun, out_dir, path.stem, file_stem=unit.name)
-    sink = ParquetSink(out_dir, household, unit.name, cfg.row_group_rows)
+    sink = None
     try:
-        for frame in build_frames(path, cfg, resources, report):
-            if logger is not None:
-                frame = logger.log(frame)
-            unpaired = {role: report.unpaired.get(topic, 0) for role, topic in report.topics.items()}
-            sink.write(frame, unpaired)
-            result.frames += 1
-            if frame.detections is not None:
-                result.detections += len(frame.detections)
-                if frame.verdicts is not None:
-                    verdicts.update(frame.verdicts.verdict)
-                else:
-                    verdicts["unknown"] += len(frame.detections)
-            if on_frame is not None:
-                on_frame()
-    except RecordingError as error:
-        result.status, result.error = "failed", str(error)
-    except Exception as error:  # a stage failing on this unit's data: report it, keep what was written
-        where = f"frame {result.frames}" if result.frames else "before the first frame"
-        result.status = "failed"
-        result.error = f"{path}: {type(error).__name__} in the pipe at {where}: {error}"
-    except BaseException:  # Ctrl-C, SystemExit: the partial unit is discarded
-        sink.discard()
+        if cfg.rerun.mode != "off":
+            from stages.log import RerunLogger
+
+            logger = RerunLogger(cfg.rerun, path.stem, outputs.rrd)
+        sink = ParquetSink(out_dir, household, unit.name, cfg.row_group_rows)
+        try:
+            for frame in build_frames(path, cfg, resources, report):
+                if logger is not None:
+                    frame = logger.log(frame)
+                unpaired = {role: report.unpaired.get(topic, 0) for role, topic in report.topics.items()}
+                sink.write(frame, unpaired)
+                result.frames += 1
+                if frame.detections is not None:
+                    result.detections += len(frame.detections)
+                    if frame.verdicts is not None:
+                        verdicts.update(frame.verdicts.verdict)
+                    else:
+                        verdicts["unknown"] += len(frame.detections)
+                if on_frame is not None:
+                    on_frame()
+        except RecordingError as error:
+            result.status, result.error = "failed", str(error)
+        except Exception as error:  # a stage failing on this unit's data: report it, keep what was written
+            where = f"frame {result.frames}" if result.frames else "before the first frame"
+            result.status = "failed"
+            result.error = f"{path}: {type(error).__name__} in the pipe at {where}: {error}"
+        sink.close()
+        if logger is not None:
+            logger.close(keep=True)
+        result.verdicts = dict(verdicts)
+        result.unpaired = dict(report.unpaired)
+        result.warnings = list(report.warnings)
+        result.topics = dict(report.topics)
+        _write_atomic(outputs.manifest, json.dumps(asdict(result), indent=1))
+    except BaseException:  # Ctrl-C, SystemExit, a sink failing: the unit is not done, nothing of it stays
+        if sink is not None:
+            sink.discard()
         if logger is not None:
             logger.close(keep=False)
+        outputs.remove()
         raise
-    sink.close()
-    if logger is not None:
-        logger.close(keep=True)
-    result.verdicts = dict(verdicts)
-    result.unpaired = dict(report.unpaired)
-    result.warnings = list(report.warnings)
-    result.topics = dict(report.topics)
-    _write_atomic(_manifest_path(out_dir, household, unit.name), json.dumps(asdict(result), indent=1))
     return result
 
 

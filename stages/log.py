@@ -120,19 +120,21 @@ def _rect_outline(corners: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
 class RerunLogger:
     """Logs frames of one recording to one Rerun recording stream."""
 
-    def __init__(self, cfg: RerunConfig, out_dir: Path, recording: str, file_stem: str | None = None) -> None:
-        """`file_stem` names the .rrd (a window of a long recording gets its own file); windows share
-        the recording's id, so the viewer shows the files it opens together as one recording."""
+    def __init__(self, cfg: RerunConfig, recording: str, rrd_path: Path | None) -> None:
+        """`rrd_path` is the file that mode save writes (a window of a long recording gets its own);
+        windows share the recording's id, so the viewer shows the files it opens together as one
+        recording. The file is written as `<rrd_path>.tmp` and renamed by `close`."""
         self.cfg = cfg
         self.stream = rr.RecordingStream("mirage", recording_id=recording)
-        file_stem = file_stem or recording
         self.path: Path | None = None
         self.tmp_path: Path | None = None
         mode, _, url = cfg.mode.partition("=")
         if mode == "save":
-            self.path = out_dir / f"{file_stem}.rrd"
-            self.tmp_path = out_dir / f"{file_stem}.rrd.tmp"
-            out_dir.mkdir(parents=True, exist_ok=True)
+            if rrd_path is None:
+                raise ValueError("rerun mode save needs the .rrd file to write")
+            self.path = rrd_path
+            self.tmp_path = rrd_path.with_name(rrd_path.name + ".tmp")
+            rrd_path.parent.mkdir(parents=True, exist_ok=True)
             self.stream.save(self.tmp_path, default_blueprint=blueprint())
         elif mode == "spawn":
             self.stream.spawn(default_blueprint=blueprint())
@@ -155,6 +157,8 @@ class RerunLogger:
         self.close(keep=exc_type is None)
 
     def close(self, keep: bool = True) -> None:
+        """Flush and end the stream; the saved file is renamed into place (`keep`) or removed, also
+        after an earlier close kept it (a unit interrupted before its manifest was written)."""
         self.stream.flush()
         self.stream.disconnect()
         if self.tmp_path is not None and self.path is not None:
@@ -162,6 +166,7 @@ class RerunLogger:
                 self.tmp_path.replace(self.path)
             else:
                 self.tmp_path.unlink(missing_ok=True)
+                self.path.unlink(missing_ok=True)
 
     def log(self, frame: Frame) -> Frame:
         """Log one frame; returns it with timings_ms["log"] set."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import signal
 import subprocess
@@ -80,6 +81,35 @@ def test_windows_of_a_long_recording_give_the_rows_of_the_whole(tmp_path: Path) 
     assert len(files) >= 4 and files[0] == "long.w0000.parquet"
     whole, windowed = outputs(tmp_path / "whole"), outputs(tmp_path / "windows")
     assert whole[0].equals(windowed[0]) and whole[1].equals(windowed[1])
+
+
+@pytest.mark.parametrize(("module", "owner", "name"), [
+    ("stages.log", "RerunLogger", "__init__"), ("pipeline.parquet_sink", "ParquetSink", "__init__"),
+    ("pipeline.parquet_sink", "ParquetSink", "close"), ("stages.log", "RerunLogger", "close"),
+    ("pipeline.run", None, "_write_atomic")])
+def test_an_interrupt_just_after_any_step_of_a_unit_leaves_none_of_it(
+        module: str, owner: str | None, name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C can land between any two bytecodes: after the sink opens its files, after they are
+    renamed, after the manifest is written. Whichever, the unit is not done and nothing of it stays."""
+    recording = write_recording(tmp_path / "in" / "h01" / "r.mcap", frames=3, detection_counts=[1, 2, 0])
+    target = importlib.import_module(module)
+    if owner is not None:
+        target = getattr(target, owner)
+    original = getattr(target, name)
+    calls: list[int] = []
+
+    def then_interrupted(*args: object, **kwargs: object) -> object:
+        value = original(*args, **kwargs)
+        calls.append(1)
+        if len(calls) == 1:  # the first time only: cleaning up calls close again
+            raise KeyboardInterrupt
+        return value
+
+    monkeypatch.setattr(target, name, then_interrupted)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        main(["run", str(recording.parent), "--out", str(out), "--no-layout", "--no-progress", "--rerun", "save"])
+    assert calls and [p for p in out.rglob("*") if p.is_file()] == []
 
 
 def test_ctrl_c_keeps_finished_units_and_discards_the_partial_one(batch: Path, tmp_path: Path) -> None:
