@@ -1,6 +1,7 @@
 """Layout accuracy: IoU of wall, floor and ceiling on held-out synthetic households and real NYU frames.
 
     python tools/eval_layout.py --households DIR [--weights A.pt B.pt ...] [--nyu] [--images docs/]
+                                [--no-crease]
 
 - Households: every `<recording>.layout.parquet` under DIR (the synthetic living-lab's truth, written
   by `python -m pipeline synth`), with the depth of the same frame read from `<recording>.mcap`.
@@ -13,6 +14,9 @@
   real clutter: reported as it comes out, no tuning.
 - --images DIR: prediction images (depth | truth | prediction) for NYU, the real Kinect v2 ESANet
   frame (no labels) and a few household frames.
+
+The layout stage's ceiling-crease refinement (stages/layout/crease.py) is on, as in the pipe;
+--no-crease scores the nets' heat maps as they are.
 
 Prints one table per weights file and writes --json if given.
 """
@@ -34,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 
 from recordings.frame import Intrinsics, labels_from_heatmaps  # noqa: E402
 from recordings.reader import DecodeConfig, RecordingReport, read_frames  # noqa: E402
+from stages.layout.crease import CreaseConfig  # noqa: E402
 from stages.layout.stage import LayoutConfig, LayoutModel, segment_layout  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "data" / "real"
@@ -126,13 +131,15 @@ def main() -> int:
     parser.add_argument("--reuse", action="store_true",
                         help="also run the stage with reuse over every frame of each household recording: "
                              "reuse rate, and IoU of the (possibly reused) layouts on the truth frames")
+    parser.add_argument("--no-crease", action="store_true", help="without the ceiling-crease refinement")
     args = parser.parse_args()
 
-    models = {str(w) if w else "shipped": LayoutModel.load(w) for w in args.weights}
+    crease = None if args.no_crease else CreaseConfig()
+    models = {str(w) if w else "shipped": LayoutModel.load(w, crease=crease) for w in args.weights}
     results: dict[str, dict[str, object]] = {name: {} for name in models}
     image_model_name = str(args.image_weights) if args.image_weights else next(iter(models))
     if args.image_weights and image_model_name not in models:
-        models[image_model_name] = LayoutModel.load(args.image_weights)
+        models[image_model_name] = LayoutModel.load(args.image_weights, crease=crease)
     if args.images:
         args.images.mkdir(parents=True, exist_ok=True)
 

@@ -33,6 +33,7 @@ import torch
 import torch.nn.functional as F
 
 from recordings.frame import Frame, Intrinsics, labels_from_heatmaps
+from stages.layout.crease import CreaseConfig, refine_ceiling_crease
 from stages.layout.features import batch_features, working_shape
 from stages.layout.model import NetConfig, build_net, fuse_for_inference
 
@@ -74,6 +75,8 @@ class LayoutConfig:
     """Re-segment when fewer than this fraction of the layout pixels still have depth."""
     reuse_max_frames: int = 300
     """Re-segment at least every this many frames (10 s at 30 fps)."""
+    ceiling_crease: bool = True
+    """Move the net's ceiling/wall boundary onto the crease that depth shows (crease.py)."""
 
 
 class LayoutModel:
@@ -87,7 +90,9 @@ class LayoutModel:
         threads: int | None = 1,
         info: dict[str, object] | None = None,
         freeze_after: int = 3,
+        crease: CreaseConfig | None = CreaseConfig(),
     ) -> None:
+        """`crease`: the ceiling-crease refinement of the heat maps (None = the net's maps as they are)."""
         if device == "cuda" and not torch.cuda.is_available():
             raise RuntimeError("layout device 'cuda' was asked for but torch sees no CUDA device")
         if threads is not None:
@@ -95,6 +100,7 @@ class LayoutModel:
         self.net_config = net_config
         self.device = torch.device(device)
         self.info = info or {}
+        self.crease = crease
         self.net = fuse_for_inference(net.eval()).to(self.device)
         if self.device.type == "cpu":
             # channels_last is the fast path of oneDNN's small convs (about 2x here).
@@ -110,7 +116,8 @@ class LayoutModel:
 
     @staticmethod
     def load(
-        path: str | Path | None = None, device: Device = "cpu", threads: int | None = 1, freeze_after: int = 3
+        path: str | Path | None = None, device: Device = "cpu", threads: int | None = 1, freeze_after: int = 3,
+        crease: CreaseConfig | None = CreaseConfig(),
     ) -> LayoutModel:
         """Weights written by `save_weights` (train-layout); None = the shipped two-stage ones."""
         path = Path(path) if path is not None else DEFAULT_WEIGHTS
@@ -122,11 +129,12 @@ class LayoutModel:
         net_config = NetConfig.from_dict(blob["config"])
         net = build_net(net_config)
         net.load_state_dict(blob["state_dict"])
-        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})), freeze_after)
+        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})), freeze_after, crease)
 
     @staticmethod
     def from_config(cfg: LayoutConfig) -> LayoutModel:
-        model = LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1)
+        model = LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1,
+                                 crease=CreaseConfig() if cfg.ceiling_crease else None)
         depth = Intrinsics.kinect2_depth()
         model.predict(np.zeros((1, depth.height, depth.width), np.uint16), depth)  # traces the net now
         return model
@@ -205,6 +213,9 @@ class LayoutModel:
                 out[first : first + len(probability)] = (
                     upsampled[..., :height, :width].float().cpu().numpy()
                 )
+        if self.crease is not None:
+            for i in range(count):
+                refine_ceiling_crease(out[i], depth_mm[i], self.crease)
         return out
 
     def labels(

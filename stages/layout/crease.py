@@ -1,0 +1,220 @@
+"""The ceiling's lower edge moved onto the crease that depth shows (one numba pass over heat maps).
+
+The net sees depth at a quarter of its resolution, so the line where the ceiling meets a wall comes
+out a pixel or two off, and along a ceiling that is only a sliver at the top of the picture those
+pixels are most of it. Depth knows better: on a plane, inverse depth is linear in the pixel, 1/z =
+a*u + b*v + c, and inside a room the surface a pixel sees is the nearer of the two planes, so the
+ceiling is where the ceiling's plane gives the larger 1/z.
+
+Per block of columns: the net's boundary row in each column (the first pixel down from a ceiling top
+that is not ceiling; it must be wall), a least-squares plane of 1/z over the ceiling's pixels just
+above it and one over the wall's just below (a gap of rows left out on each side: the blurred edge),
+and where the two planes cross within `band_px` rows of the net's boundary, the pixels of that band
+are relabelled by which plane is nearer. Relabelling swaps the wall and ceiling heat values of a
+pixel, so every other consumer of the heat maps (labels, thresholds) sees the change as it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from stages.layout.features import MAX_VALID_DEPTH_MM
+
+WALL, FLOOR, CEILING = 0, 1, 2  # heat-map channels (LAYOUT_CLASSES order)
+
+
+@dataclass(frozen=True, slots=True)
+class CreaseConfig:
+    """Options of the ceiling-crease refinement (tuned on training scenes, see docs/layout_README.md)."""
+
+    block_px: int = 8
+    """Columns that share one pair of plane fits."""
+    band_px: int = 6
+    """Rows either side of the net's boundary that may change label; a crease farther away is ignored."""
+    gap_rows: int = 1
+    """Rows next to the net's boundary left out of the fits."""
+    fit_rows: int = 10
+    """Rows on each side (beyond the gap) that the fits use."""
+    min_samples: int = 12
+    """Pixels with depth that each fit needs."""
+    extend: bool = True
+    """Columns of a block whose net says wall up to the top row get the block's crease too."""
+    separation_sigmas: float = 3.0
+    """The two planes must differ, over the rows fitted, by this many times the fits' RMS residual."""
+    noise_floor: float = 0.0005
+    """The least RMS residual assumed (1/m): a noise-free image still has millimetre steps."""
+    threshold: float = 0.5
+    """A pixel whose best heat map is below this is other (as in labels_from_heatmaps)."""
+
+
+def refine_ceiling_crease(
+    heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16], cfg: CreaseConfig = CreaseConfig()
+) -> int:
+    """Relabel, in place, the ceiling/wall band of (3, H, W) heat maps for (H, W) depth in mm;
+    returns how many pixels changed."""
+    if heatmaps.ndim != 3 or heatmaps.shape[0] != 3 or heatmaps.shape[1:] != depth_mm.shape:
+        raise ValueError(f"heat maps {heatmaps.shape} do not match depth {depth_mm.shape}")
+    depth_mm = np.ascontiguousarray(depth_mm, dtype=np.uint16)
+    return int(_refine(heatmaps, depth_mm, cfg.block_px, cfg.band_px, cfg.gap_rows, cfg.fit_rows,
+                       cfg.min_samples, np.float32(cfg.threshold), cfg.extend,
+                       cfg.separation_sigmas, cfg.noise_floor))
+
+
+@njit(cache=True, inline="always")
+def _label(heatmaps: npt.NDArray[np.float32], i: int, j: int, threshold: np.float32) -> int:
+    """labels_from_heatmaps for one pixel, as channel (-1 = other)."""
+    wall, floor, ceiling = heatmaps[WALL, i, j], heatmaps[FLOOR, i, j], heatmaps[CEILING, i, j]
+    best, label = (wall, WALL) if wall >= floor else (floor, FLOOR)
+    if ceiling > best:
+        best, label = ceiling, CEILING
+    return label if best >= threshold else -1
+
+
+@njit(cache=True)
+def _fit_plane(u: npt.NDArray[np.float64], v: npt.NDArray[np.float64], m: npt.NDArray[np.float64],
+               use: npt.NDArray[np.bool_], plane: npt.NDArray[np.float64]) -> float:
+    """Least-squares m = a*u + b*v + c over the samples in `use`, into `plane`; returns the RMS
+    residual, or -1 when there are too few samples or they do not fix a plane (all in one row)."""
+    normal = np.zeros((3, 3))
+    rhs = np.zeros(3)
+    count = 0
+    for k in range(m.shape[0]):
+        if not use[k]:
+            continue
+        x = (u[k], v[k], 1.0)
+        for a in range(3):
+            rhs[a] += x[a] * m[k]
+            for b in range(3):
+                normal[a, b] += x[a] * x[b]
+        count += 1
+    if count < 3:
+        return -1.0
+    det = (normal[0, 0] * (normal[1, 1] * normal[2, 2] - normal[1, 2] * normal[2, 1])
+           - normal[0, 1] * (normal[1, 0] * normal[2, 2] - normal[1, 2] * normal[2, 0])
+           + normal[0, 2] * (normal[1, 0] * normal[2, 1] - normal[1, 1] * normal[2, 0]))
+    if abs(det) < 1e-9 * normal[0, 0] * normal[1, 1] * normal[2, 2] or det == 0.0:
+        return -1.0
+    for k in range(3):  # Cramer's rule
+        a = normal.copy()
+        for row in range(3):
+            a[row, k] = rhs[row]
+        plane[k] = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+                    - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+                    + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])) / det
+    squares = 0.0
+    for k in range(m.shape[0]):
+        if use[k]:
+            residual = m[k] - plane[0] * u[k] - plane[1] * v[k] - plane[2]
+            squares += residual * residual
+    return np.sqrt(squares / count)
+
+
+@njit(cache=True)
+def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16], block_px: int,
+            band_px: int, gap_rows: int, fit_rows: int, min_samples: int, threshold: np.float32,
+            extend: bool, separation_sigmas: float, noise_floor: float) -> int:
+    height, width = depth_mm.shape
+    boundary = np.full(width, -1, np.int64)  # the net's first non-ceiling row per column, -1 = none
+    for j in range(width):
+        if _label(heatmaps, 0, j, threshold) != CEILING:
+            continue
+        i = 1
+        while i < height and _label(heatmaps, i, j, threshold) == CEILING:
+            i += 1
+        if i < height - gap_rows - 1 and _label(heatmaps, i, j, threshold) == WALL:
+            boundary[j] = i
+    changed = 0
+    capacity = 2 * block_px * fit_rows
+    u = np.empty(capacity)
+    v = np.empty(capacity)
+    m = np.empty(capacity)  # 1/z, 1/m
+    above = np.empty(capacity, np.bool_)  # sampled on the ceiling's side of the net's boundary
+    use_ceiling = np.empty(capacity, np.bool_)
+    use_wall = np.empty(capacity, np.bool_)
+    ceiling_plane = np.zeros(3)
+    wall_plane = np.zeros(3)
+    for first in range(0, width, block_px):
+        last = min(first + block_px, width)
+        columns = 0
+        origin_v = 0.0
+        for j in range(first, last):
+            if boundary[j] >= 0:
+                origin_v += boundary[j]
+                columns += 1
+        if 2 * columns < last - first:
+            continue
+        origin_v /= columns  # fits in coordinates centred on the block: better conditioned
+        origin_u = 0.5 * (first + last - 1)
+        n = 0
+        for j in range(first, last):
+            b = boundary[j]
+            if b < 0:
+                continue
+            for i in range(max(0, b - gap_rows - fit_rows), min(height, b + gap_rows + fit_rows)):
+                if b - gap_rows <= i < b + gap_rows:
+                    continue
+                z = depth_mm[i, j]
+                label = _label(heatmaps, i, j, threshold)
+                if 0 < z <= MAX_VALID_DEPTH_MM and (label == CEILING if i < b else label == WALL):
+                    u[n], v[n], m[n], above[n] = j - origin_u, i - origin_v, 1000.0 / z, i < b
+                    n += 1
+        # Two planes: first from the sides of the net's boundary, then from the sides of the crease
+        # they give, each a gap away from it (a boundary a few rows off puts wall pixels on the
+        # ceiling's side; the pixels next to the crease fit both planes).
+        for k in range(n):
+            use_ceiling[k], use_wall[k] = above[k], not above[k]
+        rms_ceiling = rms_wall = -1.0
+        for iteration in range(3):
+            if _count(use_ceiling, n) < min_samples or _count(use_wall, n) < min_samples:
+                rms_ceiling = -1.0
+                break
+            rms_ceiling = _fit_plane(u[:n], v[:n], m[:n], use_ceiling[:n], ceiling_plane)
+            rms_wall = _fit_plane(u[:n], v[:n], m[:n], use_wall[:n], wall_plane)
+            dv = ceiling_plane[1] - wall_plane[1]
+            if rms_ceiling < 0.0 or rms_wall < 0.0 or dv >= 0.0 or iteration == 2:
+                break
+            for k in range(n):
+                crease_v = -((ceiling_plane[0] - wall_plane[0]) * u[k] + ceiling_plane[2] - wall_plane[2]) / dv
+                use_ceiling[k], use_wall[k] = v[k] < crease_v - gap_rows, v[k] >= crease_v + gap_rows
+        if rms_ceiling < 0.0 or rms_wall < 0.0:
+            continue
+        dv = ceiling_plane[1] - wall_plane[1]  # d(1/z)/dv of ceiling minus wall
+        # The ceiling's plane must be the nearer one above the crease (dv < 0), and the two planes
+        # must differ by more than the noise over the rows fitted: one plane fitted twice does not.
+        noise = max(rms_ceiling, rms_wall, noise_floor)
+        if dv >= 0.0 or -dv * (gap_rows + 0.5 * fit_rows) < separation_sigmas * noise:
+            continue
+        for j in range(first, last):
+            b = boundary[j]
+            if b < 0:  # a wall up to the top row: the block's crease may still cut a sliver of ceiling
+                if not extend or _label(heatmaps, 0, j, threshold) != WALL:
+                    continue
+                b = 0
+            crease_v = -((ceiling_plane[0] - wall_plane[0]) * (j - origin_u) + ceiling_plane[2]
+                         - wall_plane[2]) / dv
+            crease = crease_v + origin_v
+            if abs(crease - b) > band_px:
+                continue
+            for i in range(max(0, b - band_px), min(height, b + band_px + 1)):
+                label = _label(heatmaps, i, j, threshold)
+                if label != CEILING and label != WALL:
+                    continue
+                want = CEILING if i < crease else WALL
+                if label != want:
+                    wall_heat = heatmaps[WALL, i, j]
+                    heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
+                    heatmaps[CEILING, i, j] = wall_heat
+                    changed += 1
+    return changed
+
+
+@njit(cache=True, inline="always")
+def _count(flags: npt.NDArray[np.bool_], n: int) -> int:
+    total = 0
+    for k in range(n):
+        total += flags[k]
+    return total
