@@ -25,6 +25,8 @@ from numba import njit
 from stages.layout.features import MAX_VALID_DEPTH_MM
 
 WALL, FLOOR, CEILING = 0, 1, 2  # heat-map channels (LAYOUT_CLASSES order)
+FIT_ROUNDS = 2
+"""Plane fits per block: one about the net's boundary, one about the crease it gives."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,38 +81,39 @@ def _fit_plane(u: npt.NDArray[np.float64], v: npt.NDArray[np.float64], m: npt.ND
                use: npt.NDArray[np.bool_], plane: npt.NDArray[np.float64]) -> float:
     """Least-squares m = a*u + b*v + c over the samples in `use`, into `plane`; returns the RMS
     residual, or -1 when there are too few samples or they do not fix a plane (all in one row)."""
-    normal = np.zeros((3, 3))
-    rhs = np.zeros(3)
-    count = 0
+    n = suu = suv = su = svv = sv = sum_ = svm = sm = 0.0
     for k in range(m.shape[0]):
-        if not use[k]:
-            continue
-        x = (u[k], v[k], 1.0)
-        for a in range(3):
-            rhs[a] += x[a] * m[k]
-            for b in range(3):
-                normal[a, b] += x[a] * x[b]
-        count += 1
-    if count < 3:
+        if use[k]:
+            n += 1.0
+            suu += u[k] * u[k]
+            suv += u[k] * v[k]
+            su += u[k]
+            svv += v[k] * v[k]
+            sv += v[k]
+            sum_ += u[k] * m[k]
+            svm += v[k] * m[k]
+            sm += m[k]
+    if n < 3.0:
         return -1.0
-    det = (normal[0, 0] * (normal[1, 1] * normal[2, 2] - normal[1, 2] * normal[2, 1])
-           - normal[0, 1] * (normal[1, 0] * normal[2, 2] - normal[1, 2] * normal[2, 0])
-           + normal[0, 2] * (normal[1, 0] * normal[2, 1] - normal[1, 1] * normal[2, 0]))
-    if abs(det) < 1e-9 * normal[0, 0] * normal[1, 1] * normal[2, 2] or det == 0.0:
+    # The normal equations [[suu suv su] [suv svv sv] [su sv n]] x = [sum_ svm sm], by cofactors.
+    c00 = svv * n - sv * sv
+    c01 = su * sv - suv * n
+    c02 = suv * sv - su * svv
+    c11 = suu * n - su * su
+    c12 = su * suv - suu * sv
+    c22 = suu * svv - suv * suv
+    det = suu * c00 + suv * c01 + su * c02
+    if det == 0.0 or abs(det) < 1e-9 * suu * svv * n:
         return -1.0
-    for k in range(3):  # Cramer's rule
-        a = normal.copy()
-        for row in range(3):
-            a[row, k] = rhs[row]
-        plane[k] = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
-                    - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
-                    + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])) / det
+    plane[0] = (c00 * sum_ + c01 * svm + c02 * sm) / det
+    plane[1] = (c01 * sum_ + c11 * svm + c12 * sm) / det
+    plane[2] = (c02 * sum_ + c12 * svm + c22 * sm) / det
     squares = 0.0
     for k in range(m.shape[0]):
         if use[k]:
             residual = m[k] - plane[0] * u[k] - plane[1] * v[k] - plane[2]
             squares += residual * residual
-    return np.sqrt(squares / count)
+    return np.sqrt(squares / n)
 
 
 @njit(cache=True)
@@ -118,15 +121,25 @@ def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
             band_px: int, gap_rows: int, fit_rows: int, min_samples: int, threshold: np.float32,
             extend: bool, separation_sigmas: float, noise_floor: float) -> int:
     height, width = depth_mm.shape
-    boundary = np.full(width, -1, np.int64)  # the net's first non-ceiling row per column, -1 = none
+    # The net's first non-ceiling row per column (-1 = none), found row by row (the maps are
+    # row-major: walking down a column would touch a new cache line at every pixel).
+    boundary = np.full(width, -1, np.int64)
+    open_columns = 0
     for j in range(width):
-        if _label(heatmaps, 0, j, threshold) != CEILING:
-            continue
-        i = 1
-        while i < height and _label(heatmaps, i, j, threshold) == CEILING:
-            i += 1
-        if i < height - gap_rows - 1 and _label(heatmaps, i, j, threshold) == WALL:
-            boundary[j] = i
+        if _label(heatmaps, 0, j, threshold) == CEILING:
+            boundary[j] = 0  # still in the ceiling
+            open_columns += 1
+    i = 1
+    while open_columns and i < height:
+        for j in range(width):
+            if boundary[j] == 0 and _label(heatmaps, i, j, threshold) != CEILING:
+                usable = i < height - gap_rows - 1 and _label(heatmaps, i, j, threshold) == WALL
+                boundary[j] = i if usable else -1
+                open_columns -= 1
+        i += 1
+    for j in range(width):
+        if boundary[j] == 0:  # ceiling down to the last row
+            boundary[j] = -1
     changed = 0
     capacity = 2 * block_px * fit_rows
     u = np.empty(capacity)
@@ -149,13 +162,17 @@ def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
             continue
         origin_v /= columns  # fits in coordinates centred on the block: better conditioned
         origin_u = 0.5 * (first + last - 1)
-        n = 0
+        top, bottom = height, 0
         for j in range(first, last):
-            b = boundary[j]
-            if b < 0:
-                continue
-            for i in range(max(0, b - gap_rows - fit_rows), min(height, b + gap_rows + fit_rows)):
-                if b - gap_rows <= i < b + gap_rows:
+            if boundary[j] >= 0:
+                top = min(top, boundary[j] - gap_rows - fit_rows)
+                bottom = max(bottom, boundary[j] + gap_rows + fit_rows)
+        n = 0
+        for i in range(max(0, top), min(height, bottom)):  # row by row, as the maps lie in memory
+            for j in range(first, last):
+                b = boundary[j]
+                if b < 0 or i < b - gap_rows - fit_rows or b - gap_rows <= i < b + gap_rows \
+                        or i >= b + gap_rows + fit_rows:
                     continue
                 z = depth_mm[i, j]
                 label = _label(heatmaps, i, j, threshold)
@@ -168,14 +185,14 @@ def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
         for k in range(n):
             use_ceiling[k], use_wall[k] = above[k], not above[k]
         rms_ceiling = rms_wall = -1.0
-        for iteration in range(3):
+        for iteration in range(FIT_ROUNDS):
             if _count(use_ceiling, n) < min_samples or _count(use_wall, n) < min_samples:
                 rms_ceiling = -1.0
                 break
             rms_ceiling = _fit_plane(u[:n], v[:n], m[:n], use_ceiling[:n], ceiling_plane)
             rms_wall = _fit_plane(u[:n], v[:n], m[:n], use_wall[:n], wall_plane)
             dv = ceiling_plane[1] - wall_plane[1]
-            if rms_ceiling < 0.0 or rms_wall < 0.0 or dv >= 0.0 or iteration == 2:
+            if rms_ceiling < 0.0 or rms_wall < 0.0 or dv >= 0.0 or iteration == FIT_ROUNDS - 1:
                 break
             for k in range(n):
                 crease_v = -((ceiling_plane[0] - wall_plane[0]) * u[k] + ceiling_plane[2] - wall_plane[2]) / dv
