@@ -23,6 +23,7 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
+from stages.classify.kernels import mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
 )
@@ -398,6 +399,50 @@ def random_rotation(seed: int) -> np.ndarray:
     q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
     q *= np.sign(np.diag(r))
     return q if np.linalg.det(q) > 0 else -q
+
+
+def test_mask_pixels_in_windows_counts_the_union_once() -> None:
+    """The kernel behind planes_in_boxes against a painted union: overlapping windows, windows
+    past the image's edges, empty ones."""
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        mask = rng.random((40, 50)) < rng.random()
+        windows = []
+        for _ in range(int(rng.integers(0, 6))):
+            r0, c0 = int(rng.integers(-5, 40)), int(rng.integers(-5, 50))
+            windows.append((r0, int(rng.integers(r0, 46)), c0, int(rng.integers(c0, 56))))
+        union = np.zeros(mask.shape, bool)
+        for r0, r1, c0, c1 in windows:
+            union[max(r0, 0):max(r1, 0), max(c0, 0):max(c1, 0)] = True
+        counted = mask_pixels_in_windows(mask.view(np.uint8), np.array(windows, np.int64).reshape(-1, 4))
+        assert counted == np.count_nonzero(mask & union)
+
+
+def test_judge_kernel_and_numpy_reference_agree() -> None:
+    """The numba judge and the numpy one: same deciding walls, same margins, on points all around
+    an L-shaped room (inside and outside extents, behind and in front, both rules)."""
+    planes = (
+        wall_plane([0, 0, -1], 3.0, [[-3, -1.5, 3], [0.5, -1.5, 3], [0.5, 1.5, 3], [-3, 1.5, 3]]),
+        wall_plane([-1, 0, 0], 0.5, [[0.5, -1.5, 3], [0.5, -1.5, 6], [0.5, 1.5, 6], [0.5, 1.5, 3]]),
+        wall_plane([0, 0, -1], 6.0, [[0.5, -1.5, 6], [4, -1.5, 6], [4, 1.5, 6], [0.5, 1.5, 6]]),
+        wall_plane([1, 0, 0], 3.0, np.full((4, 3), np.nan)),  # no extent: infinite for both rules
+        dataclasses.replace(wall_plane([0, -1, 0], 1.2, [[-3, 1.2, 0], [4, 1.2, 0], [4, 1.2, 6], [-3, 1.2, 6]]),
+                            label="floor"),
+    )
+    rng = np.random.default_rng(5)
+    points = np.column_stack([rng.uniform(-4, 5, 2000), rng.uniform(-1.5, 1.5, 2000), rng.uniform(0.3, 8, 2000)])
+    for rule in ("extent", "infinite"):
+        cfg = dataclasses.replace(CFG, rule=rule)
+        walls = WallSet.from_planes(planes, cfg)
+        fast, slow = judge(points, walls, cfg, kernel=True), judge(points, walls, cfg, kernel=False)
+        for field in ("deciding", "deciding_infinite", "reflected", "reflected_infinite"):
+            np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field), err_msg=field)
+        for field in ("margin_m", "margin_infinite_m"):
+            np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=0, atol=1e-12,
+                                       err_msg=field)
+        assert 0 < fast.reflected.sum() < len(points)
+        if rule == "extent":  # the extents decide some points (else this compares the paper's rule twice)
+            assert (fast.deciding != fast.deciding_infinite).sum() > 100
 
 
 @settings(max_examples=40, deadline=None)

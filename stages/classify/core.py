@@ -22,7 +22,13 @@ import numpy.typing as npt
 from recordings.frame import LABEL_WALL, Plane, Verdict, Verdicts, labels_from_heatmaps
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
-from stages.classify.kernels import box_reference_point, connects_in_front, framing
+from stages.classify.kernels import (
+    box_reference_point,
+    connects_in_front,
+    framing,
+    judge_points,
+    mask_pixels_in_windows,
+)
 
 
 def sampled_min_points(cfg: ClassifyConfig, stride: int) -> int:
@@ -270,20 +276,28 @@ def behind_margin_m(z_m: npt.NDArray[np.floating], cfg: ClassifyConfig) -> npt.N
 
 
 def judge(
-    points_m: npt.NDArray[np.floating], walls: WallSet, cfg: ClassifyConfig
+    points_m: npt.NDArray[np.floating], walls: WallSet, cfg: ClassifyConfig, kernel: bool = True
 ) -> Judgement:
     """(N, 3) finite reference points -> both rules' verdicts against K walls.
 
     Signed distance s = n.X + d (negative: behind). Paper's rule: the deciding plane is the wall
     with the smallest s; behind it by more than the margin -> reflected. Extent rule: only walls
     that the ray from the camera (the origin) through X meets, at a point inside the wall's
-    extent polygon (grown by cfg.extent_tolerance_m), are candidates."""
+    extent polygon (grown by cfg.extent_tolerance_m), are candidates. `kernel`: one numba loop
+    (kernels.judge_points); False: the numpy below, the readable reference (same results)."""
     points = np.asarray(points_m, np.float64).reshape(-1, 3)  # Nx3
     n, k = len(points), len(walls)
     if k == 0 or n == 0:
         none = np.full(n, -1, np.intp)
         return Judgement(np.zeros(n, bool), np.zeros(n, bool), np.full(n, np.nan), none,
                          np.full(n, np.nan), none.copy())
+    if kernel:
+        deciding_ext, margin_ext, deciding_inf, margin_inf, margin = judge_points(
+            np.ascontiguousarray(points), walls.normals, walls.offsets_m, walls.has_extent, walls.origins_m,
+            walls.basis, walls.edge_normals, walls.edge_offsets, cfg.extent_tolerance_m, cfg.margin_base_m,
+            cfg.margin_per_m2,
+        )
+        return _judgement(deciding_ext, margin_ext, deciding_inf, margin_inf, margin, cfg)
     along = points @ walls.normals.T  # NxK, n.X
     signed = along + walls.offsets_m[None, :]  # NxK
     margin = behind_margin_m(points[:, 2], cfg)  # N
@@ -307,8 +321,15 @@ def judge(
 
     deciding_inf, margin_inf = decide(np.ones((n, k), bool))
     deciding_ext, margin_ext = decide(crossed)
-    reflected_inf = margin_inf < -margin  # nan compares False
-    reflected_ext = margin_ext < -margin
+    return _judgement(deciding_ext, margin_ext, deciding_inf, margin_inf, margin, cfg)
+
+
+def _judgement(
+    deciding_ext: npt.NDArray[np.intp], margin_ext: npt.NDArray[np.float64], deciding_inf: npt.NDArray[np.intp],
+    margin_inf: npt.NDArray[np.float64], behind_m: npt.NDArray[np.float64], cfg: ClassifyConfig,
+) -> Judgement:
+    reflected_inf = margin_inf < -behind_m  # nan compares False
+    reflected_ext = margin_ext < -behind_m
     if cfg.rule == "infinite":
         return Judgement(reflected_inf, reflected_inf, margin_inf, deciding_inf, margin_inf,
                          deciding_inf)
@@ -405,17 +426,13 @@ def planes_in_boxes(
                if w is not None]
     if not windows:
         return frozenset()
-    # the union of the windows, within their bounding rectangle (boxes cover a small part of the image)
-    r0, r1 = min(w[0] for w in windows), max(w[1] for w in windows)
-    c0, c1 = min(w[2] for w in windows), max(w[3] for w in windows)
-    inside = np.zeros((r1 - r0, c1 - c0), bool)  # hxw
-    for w in windows:
-        inside[w[0] - r0:w[1] - r0, w[2] - c0:w[3] - c0] = True
+    window_array = np.array(windows, np.int64).reshape(-1, 4)
+    union_bound = sum(window_area(w) for w in windows)  # the union is at most this
     dropped = set()
     for i in candidates:
         mask = planes[i].mask
-        total = np.count_nonzero(mask)
-        if total and np.count_nonzero(mask[r0:r1, c0:c1] & inside) >= cfg.max_wall_in_boxes_fraction * total:
+        needed = cfg.max_wall_in_boxes_fraction * np.count_nonzero(mask)
+        if 0 < needed <= union_bound and mask_pixels_in_windows(mask.view(np.uint8), window_array) >= needed:
             dropped.add(i)
     return frozenset(dropped)
 
@@ -660,7 +677,7 @@ def classify_frame(
             on_wall[i] = fraction >= cfg.no_depth_on_wall_fraction
     points[on_wall] = np.nan
     known &= ~on_wall
-    judgement = judge(points[known], walls, cfg)
+    judgement = judge(points[known], walls, cfg, kernel)
 
     verdict: list[Verdict] = ["unknown"] * count
     verdict_inf: list[Verdict] = ["unknown"] * count

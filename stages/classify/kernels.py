@@ -247,3 +247,88 @@ def framing(
         if near_c[i] >= c_max - band_c:
             sides |= 8
     return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
+
+
+@njit(cache=True, nogil=True)
+def judge_points(
+    points, normals, offsets, has_extent, origins, basis, edge_normals, edge_offsets,
+    extent_tolerance_m, margin_base_m, margin_per_m2,
+):  # -> (deciding_ext, margin_ext, deciding_inf, margin_inf, behind margin) per point
+    """core.judge's arithmetic for N points and K walls in one loop (the numpy version in core.py
+    is the readable reference; tests check they agree): per point the wall with the smallest signed
+    distance n.X + d (paper's rule), and the smallest among the walls the camera ray meets inside
+    their extent grown by extent_tolerance_m (extent rule); -1 and nan where none."""
+    n, k = points.shape[0], normals.shape[0]
+    deciding_ext = np.full(n, -1, np.intp)
+    deciding_inf = np.full(n, -1, np.intp)
+    margin_ext = np.full(n, np.nan)
+    margin_inf = np.full(n, np.nan)
+    behind = np.empty(n)
+    for i in range(n):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        behind[i] = margin_base_m + margin_per_m2 * z * z
+        best_inf, best_ext = np.inf, np.inf
+        for j in range(k):
+            along = x * normals[j, 0] + y * normals[j, 1] + z * normals[j, 2]
+            signed = along + offsets[j]
+            if signed < best_inf:
+                best_inf, deciding_inf[i] = signed, j
+            if along == 0.0:
+                continue  # the ray runs parallel to the plane
+            t = -offsets[j] / along
+            if not (np.isfinite(t) and t > 0):
+                continue
+            if has_extent[j]:
+                hx = x * t - origins[j, 0]
+                hy = y * t - origins[j, 1]
+                hz = z * t - origins[j, 2]
+                a = hx * basis[j, 0, 0] + hy * basis[j, 0, 1] + hz * basis[j, 0, 2]
+                b = hx * basis[j, 1, 0] + hy * basis[j, 1, 1] + hz * basis[j, 1, 2]
+                inside = True
+                for e in range(4):
+                    if a * edge_normals[j, e, 0] + b * edge_normals[j, e, 1] + edge_offsets[j, e] < -extent_tolerance_m:
+                        inside = False
+                        break
+                if not inside:
+                    continue
+            if signed < best_ext:
+                best_ext, deciding_ext[i] = signed, j
+        if deciding_inf[i] >= 0:
+            margin_inf[i] = best_inf
+        if deciding_ext[i] >= 0:
+            margin_ext[i] = best_ext
+    return deciding_ext, margin_ext, deciding_inf, margin_inf, behind
+
+
+@njit(cache=True, nogil=True)
+def mask_pixels_in_windows(mask, windows):  # -> int
+    """How many nonzero pixels of the (H, W) uint8 mask (a bool mask viewed as uint8) lie in the
+    union of the (M, 4) windows (r0, r1, c0, c1), each pixel counted once: row by row over the
+    merged column intervals of the windows that cover the row."""
+    m = windows.shape[0]
+    starts = np.empty(m, np.int64)
+    ends = np.empty(m, np.int64)
+    if m == 0:
+        return 0
+    height, width = mask.shape
+    top, bottom = max(windows[:, 0].min(), 0), min(windows[:, 1].max(), height)
+    total = 0
+    for r in range(top, bottom):
+        k = 0
+        for w in range(m):
+            if windows[w, 0] <= r < windows[w, 1] and windows[w, 2] < windows[w, 3]:
+                # insertion by start column
+                j = k
+                while j > 0 and starts[j - 1] > windows[w, 2]:
+                    starts[j], ends[j] = starts[j - 1], ends[j - 1]
+                    j -= 1
+                starts[j], ends[j] = windows[w, 2], windows[w, 3]
+                k += 1
+        covered_to = 0
+        row = mask[r]
+        for j in range(k):
+            c0, c1 = max(starts[j], covered_to), min(ends[j], width)
+            if c1 > c0:
+                total += np.sum(row[c0:c1])  # uint8 slices: ~3x faster than a loop over mask[r, c]
+            covered_to = max(covered_to, ends[j])
+    return total
