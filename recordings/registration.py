@@ -147,7 +147,7 @@ def _box_constants(color: Intrinsics, depth: Intrinsics, depth_from_color_rotati
 
 
 def _box_floats(box: npt.NDArray[np.floating]) -> tuple[float, float, float, float]:
-    x0, y0, x1, y1 = (float(v) for v in box)
+    x0, y0, x1, y1 = np.asarray(box, np.float64).tolist()
     return x0, y0, x1, y1
 
 

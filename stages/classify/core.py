@@ -275,6 +275,12 @@ def behind_margin_m(z_m: npt.NDArray[np.floating], cfg: ClassifyConfig) -> npt.N
     return cfg.margin_base_m + cfg.margin_per_m2 * z * z
 
 
+def _behind_margin(z_m: float, cfg: ClassifyConfig) -> float:
+    """behind_margin_m for one depth, in Python floats (the same arithmetic, without numpy's
+    per-call cost)."""
+    return cfg.margin_base_m + cfg.margin_per_m2 * z_m * z_m
+
+
 def judge(
     points_m: npt.NDArray[np.floating], walls: WallSet, cfg: ClassifyConfig, kernel: bool = True
 ) -> Judgement:
@@ -497,16 +503,17 @@ def overlapping_claims(
         return float(on_surface.sum() / max(1, valid.sum()))
 
     claims: dict[int, int] = {}
+    finite = np.isfinite(points).all(axis=1).tolist()
+    depth_m = points[:, 2].tolist()
+    corners = boxes.tolist()  # plain floats: a handful of boxes, many comparisons
     for i in range(len(boxes)):
         for j in range(i + 1, len(boxes)):
-            if not (np.isfinite(points[i]).all() and np.isfinite(points[j]).all()):
+            if not (finite[i] and finite[j]) or abs(depth_m[i] - depth_m[j]) > cfg.mode_half_width_m:
                 continue
-            if abs(points[i, 2] - points[j, 2]) > cfg.mode_half_width_m:
-                continue
-            a, b = boxes[i], boxes[j]
+            a, b = corners[i], corners[j]
             if min(a[2], b[2]) <= max(a[0], b[0]) or min(a[3], b[3]) <= max(a[1], b[1]):
                 continue
-            z_m = float(points[i, 2])
+            z_m = depth_m[i]
             owner, other = (i, j) if share(i, z_m) >= share(j, z_m) else (j, i)
             claims.setdefault(other, owner)
     return claims
@@ -549,7 +556,7 @@ def window_area(window: tuple[int, int, int, int] | None) -> int:
 def _seed_pixel(point_m: npt.NDArray[np.float64], registration: Registration) -> tuple[int, int] | None:
     """The depth pixel (row, col) a depth-frame point projects to; None if behind or outside."""
     di = registration.depth_intrinsics
-    x, y, z = (float(v) for v in point_m)
+    x, y, z = point_m.tolist()
     if not z > 0:
         return None
     col, line = int(round(di.fx * x / z + di.cx)), int(round(di.fy * y / z + di.cy))
@@ -573,7 +580,7 @@ def seen_through_opening(
     reached = connects_in_front(
         depth_mm, registration.rays, walls.normals[row], float(walls.offsets_m[row]), seed[0], seed[1], 4, z,
         cfg.mode_half_width_m, cfg.opening_step_fraction, cfg.opening_step_floor_m,
-        float(behind_margin_m(np.float64(z), cfg)), cfg.opening_max_pixels,
+        _behind_margin(z, cfg), cfg.opening_max_pixels,
     )
     return bool(reached == 1)
 
@@ -596,7 +603,7 @@ def framed_margin_m(
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
     status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
-        cfg.opening_step_floor_m, z - float(behind_margin_m(np.float64(z), cfg)), max_pixels,
+        cfg.opening_step_floor_m, z - _behind_margin(z, cfg), max_pixels,
         0b1100 if cfg.framed_lateral_edge else 0,
     )
     if status != 1 or pixels < min_pixels:
