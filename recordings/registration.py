@@ -55,6 +55,9 @@ class Registration:
     box_constants: npt.NDArray[np.float64]
     """(22,) color fx fy cx cy, depth fx fy cx cy width height, then the depth-from-color rotation
     (row-major) and translation: what `_box_window` needs to map a color box into the depth image."""
+    pixel_constants: npt.NDArray[np.float32]
+    """(H, W, 8) per depth pixel a_u, a_v, a_w, ray x, ray y and three zeros, interleaved: a kernel
+    that samples a box's window (every n-th pixel) then reads one cache line per pixel, not five."""
 
     def color_pixels(
         self, depth_mm: npt.NDArray[np.uint16]
@@ -222,7 +225,10 @@ def registration_for(
     a_u = (ci.fx * rotated[..., 0] + ci.cx * rotated[..., 2]).astype(np.float32)  # HxW
     a_v = (ci.fy * rotated[..., 1] + ci.cy * rotated[..., 2]).astype(np.float32)  # HxW
     a_w = rotated[..., 2].astype(np.float32)  # HxW
-    for array in (a_u, a_v, a_w):
+    pixel_constants = np.zeros((*a_u.shape, 8), np.float32)
+    for channel, array in enumerate((a_u, a_v, a_w, rays[..., 0], rays[..., 1])):
+        pixel_constants[..., channel] = array
+    for array in (a_u, a_v, a_w, pixel_constants):
         array.setflags(write=False)
     registration = Registration(
         depth_intrinsics=depth_intrinsics,
@@ -236,6 +242,7 @@ def registration_for(
         b_v=float(ci.fy * translation[1] + ci.cy * translation[2]),
         b_w=float(translation[2]),
         box_constants=_box_constants(color_intrinsics, depth_intrinsics, rotation.T, -rotation.T @ translation),
+        pixel_constants=pixel_constants,
     )
     if len(_CACHE) >= 16:
         _CACHE.pop(next(iter(_CACHE)))

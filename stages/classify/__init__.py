@@ -64,15 +64,33 @@ def warm_up() -> None:
 
     from recordings.frame import Intrinsics, Transform
     from recordings.registration import registration_for
-    from stages.classify.kernels import connects_in_front, framing
+    from stages.classify.kernels import (
+        box_reference_point,
+        connects_in_front,
+        framing,
+        judge_points,
+        mask_pixels_in_windows,
+    )
 
     rays = np.ones((8, 8, 3), np.float32)
     rays.setflags(write=False)  # as recordings.geometry.pixel_rays
+    pixel_constants = np.ones((8, 8, 8), np.float32)
+    pixel_constants.setflags(write=False)  # as Registration.pixel_constants
+    excluded = np.zeros((8, 8), bool)
+    normals, offsets = np.zeros((1, 3)), np.zeros(1)
     for writeable in (True, False):  # decoded depth is read-only when it wraps the message's buffer
         depth = np.full((8, 8), 2000, np.uint16)
         depth.setflags(write=writeable)
         connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 16)
         framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 1.8, 16, 0b1100)
+        box_reference_point(depth, excluded, normals, offsets, 0.0, pixel_constants, 0.0, 0.0, 0.0,
+                            0, 8, 0, 8, 1, 0.0, 0.0, 8.0, 8.0, 0.3, 15.0, 0.05, 0.6, 0.2, 8,
+                            1.0, 1.0, 0.0, 0.0, 1.0, 0.0)
+        mask = np.zeros((8, 8), bool)
+        mask.setflags(write=writeable)  # a plane's inlier mask, as the planes stage hands it over
+        mask_pixels_in_windows(mask.view(np.uint8), np.array([[0, 8, 0, 8]], np.int64))
+    judge_points(np.ones((1, 3)), np.ones((1, 3)), np.zeros(1), np.ones(1, bool), np.zeros((1, 3)),
+                 np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.1, 0.05, 0.01)
     kinect = registration_for(Intrinsics.kinect2_depth(), Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth())
     kinect.depth_window(np.array([900.0, 500.0, 1000.0, 600.0]))  # the box-window kernel
 

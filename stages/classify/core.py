@@ -471,7 +471,7 @@ def _kernel_point(
     r = registration
     point, n = box_reference_point(
         depth_mm, excluded, band_normals, band_offsets, band_m,
-        r.rays, r.a_u, r.a_v, r.a_w, r.b_u, r.b_v, r.b_w,
+        r.pixel_constants, r.b_u, r.b_v, r.b_w,
         r0, r1, c0, c1, stride, float(box[0]), float(box[1]), float(box[2]), float(box[3]),
         DEPTH_RANGE_M[0], DEPTH_RANGE_M[1],
         cfg.bin_m, cfg.mode_fraction, cfg.mode_half_width_m, sampled_min_points(cfg, stride),

@@ -15,7 +15,7 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def box_reference_point(
-    depth_mm, excluded, band_normals, band_offsets, band_m, rays, a_u, a_v, a_w, b_u, b_v, b_w,
+    depth_mm, excluded, band_normals, band_offsets, band_m, pixel_constants, b_u, b_v, b_w,
     r0, r1, c0, c1, stride, x0, y0, x1, y1, z_lo, z_hi,
     bin_m, mode_fraction, half_width_m, min_points,
     ex_x0, ex_y0, ex_x1, ex_y1, ex_z_lo, ex_z_hi,
@@ -31,18 +31,21 @@ def box_reference_point(
     for r in range(r0, r1, stride):
         for c in range(c0, c1, stride):
             z = depth_mm[r, c] * 1e-3
-            if z < z_lo or z > z_hi or excluded[r, c]:
+            if z < z_lo or z > z_hi:
                 continue
-            w = z * a_w[r, c] + b_w
+            k_u, k_v, k_w = pixel_constants[r, c, 0], pixel_constants[r, c, 1], pixel_constants[r, c, 2]
+            w = z * k_w + b_w
             if w <= 1e-6:
                 continue
-            u = (z * a_u[r, c] + b_u) / w
-            v = (z * a_v[r, c] + b_v) / w
+            u = (z * k_u + b_u) / w
+            v = (z * k_v + b_v) / w
             if u >= x0 and u <= x1 and v >= y0 and v <= y1:
+                if excluded[r, c]:  # read only for the pixels in the box: one cache line fewer per sample
+                    continue
                 if ex_z_lo <= z <= ex_z_hi and ex_x0 <= u <= ex_x1 and ex_y0 <= v <= ex_y1:
                     continue
-                x = rays[r, c, 0] * z
-                y = rays[r, c, 1] * z
+                x = pixel_constants[r, c, 3] * z
+                y = pixel_constants[r, c, 4] * z
                 on_plane = False
                 for k in range(band_offsets.shape[0]):
                     distance = (band_normals[k, 0] * x + band_normals[k, 1] * y
