@@ -353,17 +353,23 @@ def pair_reflections(
 ) -> npt.NDArray[np.int32]:
     """For each reflected point, mirror it across its deciding plane (X - 2 s n) and return the
     index of the nearest real point within max_distance_m, else -1 (N,)."""
-    points = np.asarray(points_m, np.float64)  # Nx3
+    points = np.asarray(points_m, np.float64).tolist()  # N x 3 floats: a handful of people
     pairs = np.full(len(points), -1, np.int32)
-    real_index = np.nonzero(real)[0]
-    if len(real_index) == 0:
+    real_index = np.flatnonzero(real).tolist()
+    if not real_index:
         return pairs
-    for i in np.nonzero(reflected)[0]:
-        mirrored = points[i] - 2.0 * signed_m[i] * np.asarray(deciding_normals[i])  # 3
-        distance = np.linalg.norm(points[real_index] - mirrored, axis=1)
-        j = int(np.argmin(distance))
-        if distance[j] <= max_distance_m:
-            pairs[i] = int(real_index[j])
+    normals = np.asarray(deciding_normals, np.float64).tolist()
+    signed = np.asarray(signed_m, np.float64).tolist()
+    for i in np.flatnonzero(reflected).tolist():
+        twice = 2.0 * signed[i]
+        mirrored = [points[i][k] - twice * normals[i][k] for k in range(3)]
+        distance = []
+        for j in real_index:
+            dx, dy, dz = (points[j][k] - mirrored[k] for k in range(3))
+            distance.append(math.sqrt(dx * dx + dy * dy + dz * dz))
+        nearest = min(range(len(distance)), key=distance.__getitem__)  # the first of equals, as argmin
+        if distance[nearest] <= max_distance_m:
+            pairs[i] = real_index[nearest]
     return pairs
 
 
