@@ -26,7 +26,7 @@ import polars as pl
 from eval import cocoscore, io
 from eval.document import Document
 from eval.matching import IOU_THRESHOLD, TRUTH_CATEGORIES, Matching, match, outcome
-from eval.metrics import METRIC_NAMES, THRESHOLDS, Scored, bootstrap, curve, relative_change, summarize
+from eval.metrics import METRIC_NAMES, Scored, bootstrap, curve, relative_change, summarize
 from eval.plots import plot_pr
 
 EVALUATIONS: dict[str, str] = {

@@ -24,7 +24,7 @@ import numpy.typing as npt
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.stream_reader import StreamReader
-from mcap.records import Channel, Schema
+from mcap.records import Schema
 from mcap_ros1.decoder import DecoderFactory as Ros1DecoderFactory
 from mcap_ros2.decoder import DecoderFactory as Ros2DecoderFactory
 

@@ -13,7 +13,7 @@ import pytest
 from recordings.frame import LAYOUT_CLASSES, ColorImage, Frame, Intrinsics, Transform
 from recordings.geometry import depth_to_points_m
 from stages.planes import PlanesConfig, fit_planes, fit_planes_stage
-from stages.planes.scenes import living_room, render_box_room, rotation_deg
+from stages.planes.scenes import living_room, render_box_room
 
 K = Intrinsics.kinect2_depth()
 CFG = PlanesConfig()

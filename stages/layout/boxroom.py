@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import LABEL_CEILING, LABEL_FLOOR, LABEL_OTHER, LABEL_WALL, Intrinsics
+from recordings.frame import LABEL_OTHER, LABEL_WALL, Intrinsics
 from recordings.geometry import pixel_rays
 
 @dataclass(frozen=True, slots=True)
