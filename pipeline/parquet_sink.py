@@ -92,11 +92,10 @@ class _TableWriter:
         self.tmp_path.replace(self.path)
 
     def discard(self) -> None:
-        """Remove what this writer wrote, renamed or not."""
+        """Close and delete the file being written (a file already renamed into place stays)."""
         if self.writer.is_open:
             self.writer.close()
         self.tmp_path.unlink(missing_ok=True)
-        self.path.unlink(missing_ok=True)
 
 
 def _nan_to_none(value: float) -> float | None:

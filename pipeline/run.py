@@ -118,20 +118,24 @@ def _manifest_path(out_dir: Path, household: str, recording: str) -> Path:
 
 @dataclass(frozen=True)
 class _UnitOutputs:
-    """Every file a unit writes, so an interrupted unit leaves none behind (wherever it was stopped:
-    opening a sink, writing, renaming, or writing its manifest)."""
+    """Every file a unit writes, each first as `<name>.tmp`, so that an interrupted unit leaves
+    none of its own behind wherever it was stopped (opening a sink, writing, renaming, writing
+    its manifest)."""
 
     detections: Path
     frames: Path
     rrd: Path | None  # mode save only
     manifest: Path
 
-    def remove(self) -> None:
+    def remove(self, finals: bool) -> None:
+        """Delete the temporary files; with `finals` also the files in place and the manifest
+        (once renaming has begun they are this run's, or an older run's that no longer match)."""
         for final in (self.detections, self.frames, self.rrd, self.manifest):
             if final is None:
                 continue
-            final.unlink(missing_ok=True)
             final.with_name(final.name + ".tmp").unlink(missing_ok=True)
+            if finals:
+                final.unlink(missing_ok=True)
 
 
 def _unit_outputs(out_dir: Path, household: str, unit: str, rerun_mode: str) -> _UnitOutputs:
@@ -190,6 +194,7 @@ def run_recording(
     outputs = _unit_outputs(out_dir, household, unit.name, cfg.rerun.mode)
     logger = None
     sink = None
+    committing = False  # renaming the unit's files into place has begun
     try:
         if cfg.rerun.mode != "off":
             from stages.log import RerunLogger
@@ -217,6 +222,7 @@ def run_recording(
             where = f"frame {result.frames}" if result.frames else "before the first frame"
             result.status = "failed"
             result.error = f"{path}: {type(error).__name__} in the pipe at {where}: {error}"
+        committing = True
         sink.close()
         if logger is not None:
             logger.close(keep=True)
@@ -225,12 +231,13 @@ def run_recording(
         result.warnings = list(report.warnings)
         result.topics = dict(report.topics)
         _write_atomic(outputs.manifest, json.dumps(asdict(result), indent=1))
-    except BaseException:  # Ctrl-C, SystemExit, a sink failing: the unit is not done, nothing of it stays
+    except BaseException:  # Ctrl-C, SystemExit, a sink failing: the unit is not done
+        # What an earlier run completed stays until this one starts to replace it.
         if sink is not None:
             sink.discard()
         if logger is not None:
             logger.close(keep=False)
-        outputs.remove()
+        outputs.remove(finals=committing)
         raise
     return result
 

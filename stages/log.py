@@ -157,8 +157,8 @@ class RerunLogger:
         self.close(keep=exc_type is None)
 
     def close(self, keep: bool = True) -> None:
-        """Flush and end the stream; the saved file is renamed into place (`keep`) or removed, also
-        after an earlier close kept it (a unit interrupted before its manifest was written)."""
+        """Flush and end the stream; the saved file is renamed into place (`keep`) or deleted (a
+        file already renamed into place stays)."""
         self.stream.flush()
         self.stream.disconnect()
         if self.tmp_path is not None and self.path is not None:
@@ -166,7 +166,6 @@ class RerunLogger:
                 self.tmp_path.replace(self.path)
             else:
                 self.tmp_path.unlink(missing_ok=True)
-                self.path.unlink(missing_ok=True)
 
     def log(self, frame: Frame) -> Frame:
         """Log one frame; returns it with timings_ms["log"] set."""

@@ -112,6 +112,31 @@ def test_an_interrupt_just_after_any_step_of_a_unit_leaves_none_of_it(
     assert calls and [p for p in out.rglob("*") if p.is_file()] == []
 
 
+def test_an_interrupt_before_renaming_keeps_what_an_earlier_run_completed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Rerunning a unit under another configuration replaces its files only once renaming begins:
+    Ctrl-C while the new run writes leaves the earlier run's files and manifest as they were."""
+    import pipeline.parquet_sink as parquet_sink
+
+    recording = write_recording(tmp_path / "in" / "h01" / "r.mcap", frames=3, detection_counts=[1, 2, 0])
+    out = tmp_path / "out"
+    base = ["run", str(recording.parent), "--out", str(out), "--no-layout", "--no-progress", "--rerun", "off"]
+    assert main(base) == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != "run.json"}
+    assert any(p.suffix == ".parquet" for p in before) and any(p.suffix == ".json" for p in before)
+    original = parquet_sink.ParquetSink.write
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        original(*args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(parquet_sink.ParquetSink, "write", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        main([*base, "--pair-tolerance-ms", "7"])  # another configuration: the unit is redone
+    after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != "run.json"}
+    assert after == before
+
+
 def test_ctrl_c_keeps_finished_units_and_discards_the_partial_one(batch: Path, tmp_path: Path) -> None:
     out = tmp_path / "interrupted"
     command = [sys.executable, "-m", "pipeline", "run", str(batch), "--out", str(out), "--no-layout",
