@@ -9,9 +9,11 @@ ceiling is where the ceiling's plane gives the larger 1/z.
 Per block of columns: the net's boundary row in each column (the first pixel down from a ceiling top
 that is not ceiling; it must be wall), a least-squares plane of 1/z over the ceiling's pixels just
 above it and one over the wall's just below (a gap of rows left out on each side: the blurred edge),
-and where the two planes cross within `band_px` rows of the net's boundary, the pixels of that band
-are relabelled by which plane is nearer. Relabelling swaps the wall and ceiling heat values of a
-pixel, so every other consumer of the heat maps (labels, thresholds) sees the change as it is.
+then both planes fitted once more about the crease they give (a boundary a few rows off puts wall
+pixels on the ceiling's side), and where the two planes cross within `band_px` rows of the net's
+boundary, the pixels of that band are relabelled by which plane is nearer. Relabelling swaps the
+wall and ceiling heat values of a pixel, so every other consumer of the heat maps (labels,
+thresholds) sees the change as it is.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ FIT_ROUNDS = 2
 
 @dataclass(frozen=True, slots=True)
 class CreaseConfig:
-    """Options of the ceiling-crease refinement (tuned on training scenes, see docs/layout_README.md)."""
+    """Options of the ceiling-crease refinement (tuned on two layout sets made for it, seeds 303 and
+    404, not the held-out one; docs/layout_README.md)."""
 
     block_px: int = 8
     """Columns that share one pair of plane fits."""
