@@ -102,7 +102,8 @@ class ClassifyConfig:
     frame (a free-standing or wardrobe mirror cut off by the field of view); the top and bottom
     never do (a real person's background leads up the walls and along the floor to them). Off by
     default: on seed 101 it flags 11.8 points more reflections (none more on seed 202 or held-out),
-    but every person near a side border then costs a walk over the room (classify +50-75 % there)."""
+    but every person near a side border then costs a walk over the room (classify +0.3-0.5 ms a
+    frame on seeds 101 and 202)."""
     framed_max_fraction: float = 0.25
     """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
     min_support_fraction: float = 0.2
