@@ -152,6 +152,54 @@ def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float
     return build_scene(room + (frame if with_frame else []), [[0]], [person])
 
 
+def panel(z_m: float, x_range: tuple[float, float], y_range: tuple[float, float],
+          hole: tuple[tuple[float, float], tuple[float, float]] | None = None) -> list[Quad]:
+    """An upright furniture surface (a wardrobe door, a counter's front) facing the camera, as
+    "clutter" quads, with an optional rectangular hole (the mirror set in it)."""
+    (x0, x1), (y0, y1) = x_range, y_range
+    if hole is None:
+        return [wall_z(z_m, (x0, x1), (y0, y1), "clutter")]
+    (hx0, hx1), (hy0, hy1) = hole
+    return [wall_z(z_m, (x0, x1), (y0, hy0), "clutter"), wall_z(z_m, (x0, x1), (hy1, y1), "clutter"),
+            wall_z(z_m, (x0, hx0), (hy0, hy1), "clutter"), wall_z(z_m, (hx1, x1), (hy0, hy1), "clutter")]
+
+
+NO_FRAME = dataclasses.replace(CFG, framed_check=False, clutter_check=False)
+CLUTTER = dataclasses.replace(NO_FRAME, clutter_check=True)  # the clutter check alone
+
+
+def clutter_scene(surface: list[Quad], person: tuple[float, float, float]) -> Scene:
+    """A room (back wall at z 6, floor 1.2 m below the camera) with a clutter surface and a person;
+    planes: the back wall, then the surface."""
+    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
+    return build_scene(room + surface, [[0], list(range(2, 2 + len(surface)))], [person])
+
+
+def test_a_person_seen_in_a_wardrobe_door_is_its_mirror_image() -> None:
+    # a 1.2 x 2 m door at z 2.5 with a mirror (0.6 x 1.4 m) in it; the image appears at z 4
+    scene = clutter_scene(panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.3, 0.3), (-0.7, 0.7))), (0.0, 0.1, 4.0))
+    assert scene.planes[1].label == "clutter"
+    assert verdicts_of(scene, NO_FRAME).verdict == ("real",)  # the door is the near mode, no wall is crossed
+    v = verdicts_of(scene, CLUTTER)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == 1
+    assert v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.1)  # the image's front, behind the door
+    assert verdicts_of(scene, dataclasses.replace(CLUTTER, rule="infinite")).verdict == ("real",)
+
+
+def test_a_person_behind_a_counter_rises_above_it_and_is_real() -> None:
+    # a 1 m high counter front at z 2 and a person standing behind it: behind the surface, but their
+    # box reaches above it, so it does not hold them
+    scene = clutter_scene(panel(2.0, (-0.8, 0.8), (0.2, 1.2)), (0.0, 0.35, 2.6))
+    v = verdicts_of(scene, CLUTTER)
+    assert v.verdict == ("real",)
+
+
+def test_a_person_beside_a_wardrobe_is_real() -> None:
+    # behind the door's plane but beside the door: the box is not within its extent
+    scene = clutter_scene(panel(2.5, (-1.4, -0.4), (-1.0, 1.0)), (0.3, 0.35, 3.0))
+    assert verdicts_of(scene, CLUTTER).verdict == ("real",)
+
+
 def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() -> None:
     v = verdicts_of(framed_mirror_scene(with_frame=True))
     assert v.verdict == ("reflected",) and v.verdict_infinite == ("real",)

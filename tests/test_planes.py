@@ -65,10 +65,15 @@ def test_layout_planes_of_a_room_are_within_1_deg_and_1_cm(noise_rms_at_1m_m):
     assert room.depth_mm[room.labels == 1].max() > 4000  # the walls reach past 4 m
     (frame,) = fit_planes_stage([frame_of(room.depth_mm, one_hot_layout(room.labels))], CFG)
     layout_truth = [t for t in room.planes if t.label != "other"]
-    check_against_truth(frame.planes, layout_truth, room.depth_mm.size)
+    layout_planes = [p for p in frame.planes if p.label != "clutter"]
+    check_against_truth(layout_planes, layout_truth, room.depth_mm.size)
     labels = [p.label for p in frame.planes]
-    assert labels == sorted(labels, key=LAYOUT_CLASSES.index)  # walls first, then floor, ceiling
+    order = [*LAYOUT_CLASSES, "clutter"]
+    assert labels == sorted(labels, key=order.index)  # walls first, then floor, ceiling, clutter
     assert labels.count("wall") == 2 and "floor" in labels
+    for plane in frame.planes[len(layout_planes):]:  # each clutter plane is one of the furniture's faces
+        assert any(t.label == "other" and angle_deg(plane.normal, t.normal) <= 1.0
+                   and abs(plane.offset_m - t.offset_m) <= 0.01 for t in room.planes)
     assert frame.timings_ms["planes"] > 0
 
 
@@ -165,7 +170,7 @@ def test_stage_masks_by_heat_map_threshold():
     room = living_room()
     layout = one_hot_layout(room.labels) * 0.4  # every class below the default 0.5
     (frame,) = fit_planes_stage([frame_of(room.depth_mm, layout)], CFG)
-    assert frame.planes == ()
+    assert [p for p in frame.planes if p.label != "clutter"] == []  # everything is other now
     (frame,) = fit_planes_stage([frame_of(room.depth_mm, layout)], replace(CFG, layout_threshold=0.3))
     assert len(frame.planes) >= 3
 
@@ -220,6 +225,8 @@ def test_stage_reuses_planes_with_a_reused_layout_and_cuts_their_masks() -> None
     out = list(fit_planes_stage([first, reused, segmented], CFG))
     assert len(out[1].planes) == len(out[0].planes)
     for before, after in zip(out[0].planes, out[1].planes):
+        if before.label == "clutter":  # cut to other, which the cleared pixels are too
+            continue
         np.testing.assert_array_equal(after.normal, before.normal)
         assert after.offset_m == before.offset_m
         assert not after.mask[100:300, 200:260].any()
@@ -227,3 +234,32 @@ def test_stage_reuses_planes_with_a_reused_layout_and_cuts_their_masks() -> None
     assert out[2].planes[0].mask[100:300, 200:260].any()
     no_reuse = list(fit_planes_stage([first, reused], replace(CFG, reuse=False)))
     assert not no_reuse[1].planes[0].mask[100:300, 200:260].any()  # refitted on the cut layout
+
+
+def test_clutter_planes_are_the_upright_mirror_sized_surfaces_among_the_other_pixels() -> None:
+    """PlanesConfig.fit_clutter: a wardrobe door is fitted as a "clutter" plane; a table top (not
+    upright) and a small box face (not mirror-sized) are not; without the option, none is."""
+    from stages.classify.scenes import Quad, render, wall_z
+
+    quads = [
+        wall_z(5.0, (-4.0, 4.0), (-1.5, 1.2)),  # the back wall
+        Quad((0.0, 1.2, 3.0), (1, 0, 0), (0, 0, 1), 4.0, 2.5, "floor"),
+        wall_z(3.0, (-1.8, -0.6), (-0.8, 1.2), "other"),  # a 1.2 x 2 m wardrobe door
+        Quad((1.2, 0.45, 2.6), (1, 0, 0), (0, 0, 1), 0.5, 0.4, "other"),  # a 1 x 0.8 m table top
+        wall_z(2.2, (0.8, 1.1), (-0.6, -0.3), "other"),  # a 0.3 x 0.3 m box face
+    ]
+    depth_mm, index = render(quads, K)
+    code = {"wall": 1, "floor": 2, "other": 0}
+    labels = np.vectorize(lambda i: code[quads[i].label] if i >= 0 else 0)(index).astype(np.uint8)
+    frame = frame_of(depth_mm, one_hot_layout(labels))
+    planes = next(fit_planes_stage(iter([frame]), PlanesConfig(fit_clutter=True))).planes
+    clutter = [p for p in planes if p.label == "clutter"]
+    assert len(clutter) == 1
+    assert angle_deg(clutter[0].normal / np.linalg.norm(clutter[0].normal), np.array([0.0, 0.0, -1.0])) < 2
+    assert abs(clutter[0].offset_m - 3.0) < 0.02
+    corners = np.asarray(clutter[0].extent_m)
+    sides = sorted([np.linalg.norm(corners[1] - corners[0]), np.linalg.norm(corners[2] - corners[1])])
+    assert sides == pytest.approx([1.2, 2.0], abs=0.1)
+    without = next(fit_planes_stage(iter([frame]), PlanesConfig(fit_clutter=False))).planes
+    assert not [p for p in without if p.label == "clutter"]
+    assert len(without) == len(planes) - 1

@@ -168,5 +168,9 @@ def test_classify_options_reach_the_config() -> None:
 
     default = classify_of()
     assert default.rule == "extent" and default.opening_check and not default.framed_lateral_edge
-    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--framed-side-border")
+    assert default.clutter_check
+    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--framed-side-border", "--no-clutter-check")
     assert chosen.rule == "infinite" and not chosen.opening_check and chosen.framed_lateral_edge
+    assert not chosen.clutter_check
+    planes = build_config(build_parser().parse_args(["run", "in", "--out", "out", "--no-clutter-check"])).planes
+    assert planes is not None and not planes.fit_clutter

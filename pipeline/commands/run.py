@@ -34,6 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-opening-check", action="store_true",
                    help="extent rule: keep 'reflected' for people whose floor continues into the room "
                         "(seen through a door), see ClassifyConfig.opening_check")
+    p.add_argument("--no-clutter-check", action="store_true",
+                   help="fit no planes to furniture fronts (wardrobe doors) and do not call people seen within "
+                        "them reflected, see ClassifyConfig.clutter_check")
     p.add_argument("--framed-side-border", action="store_true",
                    help="framed check: the left or right border of the picture may close one side of the region "
                         "behind a person (a mirror cut off by the field of view); slower, see "
@@ -85,10 +88,11 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
 
         layout = LayoutConfig(weights=str(args.layout_weights) if args.layout_weights else None, device=args.device,
                               reuse=not args.no_layout_reuse)
-        planes = PlanesConfig()
+        planes = PlanesConfig(fit_clutter=not args.no_clutter_check)
         classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
                                   opening_check=not args.no_opening_check,
-                                  framed_lateral_edge=args.framed_side_border)
+                                  framed_lateral_edge=args.framed_side_border,
+                                  clutter_check=not args.no_clutter_check)
     rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,
                           rerun=rerun, threads=args.threads)

@@ -24,6 +24,7 @@ from stages.classify.core import (
     WallSet,
     behind_margin_m,
     classify_frame,
+    clutter_surfaces,
     judge,
     pair_reflections,
     planes_in_boxes,
@@ -40,6 +41,7 @@ __all__ = [
     "box_iou",
     "classify",
     "classify_frame",
+    "clutter_surfaces",
     "judge",
     "pair_reflections",
     "planes_in_boxes",
@@ -70,6 +72,7 @@ def warm_up() -> None:
         framing,
         judge_points,
         mask_pixels_in_windows,
+        surfaces_holding,
     )
 
     rays = np.ones((8, 8, 3), np.float32)
@@ -91,6 +94,8 @@ def warm_up() -> None:
         mask_pixels_in_windows(mask.view(np.uint8), np.array([[0, 8, 0, 8]], np.int64))
     judge_points(np.ones((1, 3)), np.ones((1, 3)), np.zeros(1), np.ones(1, bool), np.zeros((1, 3)),
                  np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.1, 0.05, 0.01)
+    surfaces_holding(np.zeros(3), np.ones((4, 3)), np.ones((1, 3)), np.zeros(1), np.ones(1, bool), np.zeros((1, 3)),
+                     np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.05)
     kinect = registration_for(Intrinsics.kinect2_depth(), Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth())
     kinect.depth_window(np.array([900.0, 500.0, 1000.0, 600.0]))  # the box-window kernel
 
@@ -103,6 +108,7 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
     recording: str | None = None
     walls_key: tuple[object, ...] | None = None
     walls: WallSet | None = None
+    surfaces: WallSet | None = None
     for frame in frames:
         start = time.perf_counter()
         if frame.recording != recording:
@@ -120,12 +126,13 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
             if walls_key is None or walls_key[0] is not frame.planes:
                 # a reused layout hands over the same planes tuple: keep its wall arrays
                 walls, walls_key = WallSet.from_planes(frame.planes, cfg), (frame.planes,)
+                surfaces = clutter_surfaces(frame.planes, cfg) if cfg.clutter_check else None
             registration = registration_for(
                 frame.depth_intrinsics, frame.color_intrinsics, frame.color_from_depth
             )
             verdicts = classify_frame(
                 frame.depth_mm, detections.boxes, frame.planes, registration, cfg, walls,
-                layout=frame.layout,
+                layout=frame.layout, surfaces=surfaces,
             )
         if cfg.track and count:
             assert detections is not None

@@ -104,6 +104,16 @@ class ClassifyConfig:
     default: on seed 101 it flags 11.8 points more reflections (none more on seed 202 or held-out),
     but every person near a side border then costs a walk over the room (classify +0.3-0.5 ms a
     frame on seeds 101 and 202)."""
+    clutter_check: bool = True
+    """With the planes stage's clutter planes (PlanesConfig.fit_clutter): a person judged real whose
+    box lies within an upright clutter surface's extent (wardrobe door, cupboard front) and whose
+    point, taken again without the surfaces' pixels, is behind it by more than the margin, the line
+    of sight crossing it within its extent, is the image in a mirror set in it: `reflected` (plane:
+    the surface). Seeds 101 / 202 / 505: reflections flagged +7.4 / +11.1 / +12.0 points, real
+    people flagged unchanged; held-out 9001 +1.2."""
+    clutter_extent_tolerance_m: float = 0.05
+    """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
+    meet it (a person beside a wardrobe is not in its door)."""
     framed_max_fraction: float = 0.25
     """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
     min_support_fraction: float = 0.2

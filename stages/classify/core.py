@@ -13,13 +13,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import LABEL_WALL, Plane, Verdict, Verdicts, labels_from_heatmaps
+from recordings.frame import (
+    CLUTTER_PLANE_LABEL,
+    LABEL_WALL,
+    LAYOUT_CLASSES,
+    Plane,
+    Verdict,
+    Verdicts,
+    labels_from_heatmaps,
+)
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
 from stages.classify.kernels import (
@@ -28,6 +36,7 @@ from stages.classify.kernels import (
     framing,
     judge_points,
     mask_pixels_in_windows,
+    surfaces_holding,
 )
 
 
@@ -85,10 +94,11 @@ class WallSet:
 
     @staticmethod
     def from_planes(
-        planes: tuple[Plane, ...], cfg: ClassifyConfig, dropped: frozenset[int] = frozenset()
+        planes: tuple[Plane, ...], cfg: ClassifyConfig, dropped: frozenset[int] = frozenset(),
+        pixels: bool = True,
     ) -> WallSet:
         """`dropped`: indices into planes left out entirely (walls, pixel mask and band test);
-        plane_index still indexes the full tuple."""
+        plane_index still indexes the full tuple. `pixels`: build the plane-pixel mask (else None)."""
         chosen = [i for i, p in enumerate(planes) if p.label in cfg.plane_labels and i not in dropped]
         k = len(chosen)
         normals = np.zeros((k, 3))
@@ -109,8 +119,11 @@ class WallSet:
             origins[row], basis[row] = origin, axes
             edge_normals[row], edge_offsets[row] = inward, offset
         plane_pixels = None
-        kept = [p for i, p in enumerate(planes) if i not in dropped]
-        masks = [p.mask for p in kept if p.mask is not None and p.mask.ndim == 2]
+        # the pixel mask and the band test: the layout's planes, and clutter planes only when they
+        # are among plane_labels (a person's own pixels must not vanish into a furniture plane)
+        kept = [p for i, p in enumerate(planes) if i not in dropped
+                and (p.label in LAYOUT_CLASSES or p.label in cfg.plane_labels)]
+        masks = [p.mask for p in kept if p.mask is not None and p.mask.ndim == 2] if pixels else []
         if masks:
             shape = masks[0].shape
             plane_pixels = np.zeros(shape, bool)
@@ -625,6 +638,75 @@ def framed_margin_m(
     return float(frame_z_m) - z
 
 
+def surfaces_holding_box(
+    box: npt.NDArray[np.float64], surfaces: WallSet, registration: Registration, tolerance_m: float
+) -> list[int]:
+    """Rows of `surfaces` (planes with extents) that the color box's four corners, seen from the
+    color camera, all meet inside the extent polygon grown by tolerance_m: a mirror's image lies
+    within the surface that holds the mirror; a person behind a table's front or a sofa's back
+    rises above it, a person beside a wardrobe reaches past its side."""
+    c = registration.color_intrinsics
+    rotation = np.asarray(registration.color_from_depth.rotation, np.float64)
+    translation = np.asarray(registration.color_from_depth.translation_m, np.float64)
+    center = -rotation.T @ translation  # the color camera in the depth frame
+    x0, y0, x1, y1 = box.tolist()
+    pixels = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]], np.float64)
+    rays = np.column_stack([(pixels[:, 0] - c.cx) / c.fx, (pixels[:, 1] - c.cy) / c.fy, np.ones(4)])
+    directions = np.ascontiguousarray(rays @ rotation)  # 4x3: R^T applied to each ray
+    held = surfaces_holding(center, directions, surfaces.normals, surfaces.offsets_m, surfaces.has_extent,
+                            surfaces.origins_m, surfaces.basis, surfaces.edge_normals, surfaces.edge_offsets,
+                            float(tolerance_m))
+    return np.flatnonzero(held).tolist()
+
+
+def clutter_surfaces(
+    planes: tuple[Plane, ...], cfg: ClassifyConfig, dropped: frozenset[int] = frozenset()
+) -> WallSet:
+    """The planes stage's clutter planes (PlanesConfig.fit_clutter: upright, mirror-sized) as a
+    WallSet for the clutter check. Its band test takes every plane, clutter too; its pixel mask is
+    made only when a box needs it (`_judge_in_surfaces`)."""
+    return WallSet.from_planes(planes, replace(cfg, plane_labels=(CLUTTER_PLANE_LABEL,)), dropped, pixels=False)
+
+
+def _judge_in_surfaces(
+    depth_mm: npt.NDArray[np.uint16], boxes: npt.NDArray[np.float64], points: npt.NDArray[np.float64],
+    known: npt.NDArray[np.bool_], verdict: list[Verdict], margin_m: npt.NDArray[np.float64],
+    plane_index: npt.NDArray[np.int32], deciding: npt.NDArray[np.intp], planes: tuple[Plane, ...],
+    surfaces: WallSet, walls_pixels: npt.NDArray[np.bool_] | None, registration: Registration,
+    cfg: ClassifyConfig, kernel: bool,
+) -> None:
+    """cfg.clutter_check, in place: a box judged real that lies within an upright clutter surface
+    (a wardrobe door) and whose point, taken again without that surface's own pixels (else the door
+    is the near mode), is behind the surface by more than the margin, the line of sight crossing it
+    within its extent: the image in a mirror set in that surface, `reflected`."""
+    if len(surfaces) == 0:
+        return
+    tight = replace(cfg, extent_tolerance_m=cfg.clutter_extent_tolerance_m)
+    excluded: npt.NDArray[np.bool_] | None = None
+    for i in np.flatnonzero(known).tolist():
+        if verdict[i] != "real":
+            continue
+        holding = surfaces_holding_box(boxes[i], surfaces, registration, tight.extent_tolerance_m)
+        if not holding:
+            continue
+        if excluded is None and cfg.exclude_plane_pixels and walls_pixels is not None:
+            # the surfaces' inliers (cut to the current layout: whoever stands in front keeps their
+            # pixels) besides the walls': a door's pixels off its plane by more than the band at range
+            excluded = walls_pixels.copy()
+            for index in surfaces.plane_index.tolist():
+                mask = planes[index].mask
+                if mask is not None and mask.shape == excluded.shape:
+                    excluded |= mask
+        point = (_kernel_point if kernel else _numpy_point)(depth_mm, boxes[i], excluded, surfaces, registration, cfg)[0]
+        if not np.isfinite(point).all():
+            continue
+        behind = judge(point[None], surfaces, tight, kernel)
+        row = int(behind.deciding[0])
+        if behind.reflected[0] and row in holding:
+            verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
+            plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+
+
 def classify_frame(
     depth_mm: npt.NDArray[np.uint16],
     boxes: npt.NDArray[np.floating],
@@ -634,11 +716,13 @@ def classify_frame(
     walls: WallSet | None = None,
     kernel: bool = True,
     layout: npt.NDArray[np.float32] | None = None,
+    surfaces: WallSet | None = None,
 ) -> Verdicts:
     """One frame: (N, 4) color boxes, depth, planes -> Verdicts (track_id all -1).
 
     `walls`: WallSet.from_planes(planes, cfg), when the caller keeps it across frames (rebuilt
-    here without the planes that lie inside the person boxes, `planes_in_boxes`);
+    here without the planes that lie inside the person boxes, `planes_in_boxes`); `surfaces`
+    likewise, clutter_surfaces(planes, cfg), for cfg.clutter_check;
     `kernel`: the fused numba loop (False: the numpy reference, same results);
     `layout`: the frame's (3, h, w) layout heat maps: a box with little depth of its own
     (cfg.min_support_fraction) whose area is mostly wall without depth return
@@ -718,6 +802,14 @@ def classify_frame(
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
+    if cfg.clutter_check and cfg.rule == "extent":
+        if surfaces is None or dropped:
+            surfaces = clutter_surfaces(planes, cfg, dropped)
+        walls_pixels = walls.plane_pixels
+        if walls_pixels is not None and walls_pixels.shape != depth_mm.shape:
+            walls_pixels = None
+        _judge_in_surfaces(depth_mm, boxes, points, known, verdict, margin_m, plane_index, deciding, planes,
+                           surfaces, walls_pixels, registration, cfg, kernel)
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
     reflected = np.array([v == "reflected" for v in verdict]) & known

@@ -335,3 +335,40 @@ def mask_pixels_in_windows(mask, windows):  # -> int
                 total += np.sum(row[c0:c1])  # uint8 slices: ~3x faster than a loop over mask[r, c]
             covered_to = max(covered_to, ends[j])
     return total
+
+
+@njit(cache=True, nogil=True)
+def surfaces_holding(
+    center, directions, normals, offsets, has_extent, origins, basis, edge_normals, edge_offsets, tolerance_m,
+):  # -> (K,) bool
+    """For each of K planes with an extent polygon: whether all rays center + s * directions[c]
+    (s > 0) meet the plane inside the polygon grown by tolerance_m (core.surfaces_holding_box)."""
+    k = normals.shape[0]
+    held = np.zeros(k, np.bool_)
+    for j in range(k):
+        if not has_extent[j]:
+            continue
+        ok = True
+        height = normals[j, 0] * center[0] + normals[j, 1] * center[1] + normals[j, 2] * center[2] + offsets[j]
+        for c in range(directions.shape[0]):
+            along = normals[j, 0] * directions[c, 0] + normals[j, 1] * directions[c, 1] + normals[j, 2] * directions[c, 2]
+            if along == 0.0:
+                ok = False
+                break
+            reach = -height / along
+            if not (reach > 0.0 and np.isfinite(reach)):
+                ok = False
+                break
+            hx = center[0] + reach * directions[c, 0] - origins[j, 0]
+            hy = center[1] + reach * directions[c, 1] - origins[j, 1]
+            hz = center[2] + reach * directions[c, 2] - origins[j, 2]
+            a = hx * basis[j, 0, 0] + hy * basis[j, 0, 1] + hz * basis[j, 0, 2]
+            b = hx * basis[j, 1, 0] + hy * basis[j, 1, 1] + hz * basis[j, 1, 2]
+            for e in range(4):
+                if a * edge_normals[j, e, 0] + b * edge_normals[j, e, 1] + edge_offsets[j, e] < -tolerance_m:
+                    ok = False
+                    break
+            if not ok:
+                break
+        held[j] = ok
+    return held

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import LAYOUT_CLASSES, Frame, Plane
+from recordings.frame import CLUTTER_PLANE_LABEL, LAYOUT_CLASSES, Frame, Plane
 from recordings.geometry import depth_to_points_m
 
 __all__ = ["PlanesConfig", "fit_planes", "fit_planes_stage", "warm_up"]
@@ -78,6 +78,21 @@ class PlanesConfig:
     layout_threshold: float = 0.5
     """Stage only: a pixel belongs to a layout class when that class's heat map is the largest of the three
     and at least this value (as `recordings.frame.labels_from_heatmaps` and `Frame.layout_labels`)."""
+
+    fit_clutter: bool = True
+    """Stage only: also fit planes to the pixels the layout calls other (label "clutter"), keeping the
+    upright, mirror-sized ones (clutter_max_tilt_deg, clutter_min_size_m): wardrobe doors, cupboard
+    fronts - surfaces a mirror can be set in that are not walls (ClassifyConfig.clutter_check).
+    While a layout is reused, their masks are cut to the pixels labelled other, which keeps those
+    of a person who walks in front of the surface (the layout calls them other too); the clutter
+    check then only leaves them out of that person's box."""
+
+    clutter_max_tilt_deg: float = 20.0
+    """See fit_clutter."""
+
+    clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
+    """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
+    a mirror that holds a person's image; a flat piece of a body or a chair's back is smaller."""
 
     reuse: bool = True
     """Stage only: while the layout stage reuses a layout (the room's depth has not changed beyond the
@@ -186,23 +201,47 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
         if cfg.reuse and frame.layout_reused and last is not None and np.array_equal(labels, last[0]):
             planes = last[1]  # nobody moved in front of the layout: the very same planes
         elif cfg.reuse and frame.layout_reused and fitted is not None:
-            class_masks = [labels == class_index + 1 for class_index in range(len(LAYOUT_CLASSES))]  # 3xHxW
+            class_masks = [labels == class_index for class_index in range(1, len(LAYOUT_CLASSES) + 1)]
+            class_masks.append(labels == 0)  # other, for clutter planes  # 4xHxW
             planes = tuple(_cut_to_layout(plane, class_masks) for plane in fitted)
         else:
             points_m = depth_to_points_m(frame.depth_mm, frame.depth_intrinsics)  # HxWx3
             found: list[Plane] = []
             for class_index, name in enumerate(LAYOUT_CLASSES):
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
+            if cfg.fit_clutter:
+                found += _clutter_surfaces(fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg), found, cfg)
             planes = fitted = tuple(found)
         last = (labels, planes)
         ms = (time.perf_counter() - start) * 1e3
         yield replace(frame, planes=planes, timings_ms={**frame.timings_ms, "planes": ms})
 
 
+def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
+    """The clutter planes that could hold a mirror: upright (normal within clutter_max_tilt_deg of
+    horizontal; the largest floor's normal is up, without a floor the camera's -y) and at least
+    clutter_min_size_m in extent."""
+    floors = [p for p in layout_planes if p.label == "floor"]
+    up = (np.asarray(max(floors, key=lambda p: p.pixels).normal, np.float64) if floors
+          else np.array([0.0, -1.0, 0.0]))
+    up /= np.linalg.norm(up)
+    limit = np.sin(np.deg2rad(cfg.clutter_max_tilt_deg))
+    kept = []
+    for plane in planes:
+        if abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) > limit:
+            continue
+        corners = np.asarray(plane.extent_m, np.float64)
+        sides = sorted((float(np.linalg.norm(corners[1] - corners[0])), float(np.linalg.norm(corners[2] - corners[1]))))
+        if sides[0] >= cfg.clutter_min_size_m[0] and sides[1] >= cfg.clutter_min_size_m[1]:
+            kept.append(plane)
+    return kept
+
+
 def _cut_to_layout(plane: Plane, class_masks: list[npt.NDArray[np.bool_]]) -> Plane:
     """A reused plane whose mask keeps only the pixels the current layout still gives its class
-    (class_masks: per LAYOUT_CLASSES entry, the (H, W) pixels labelled so)."""
-    mask = plane.mask & class_masks[LAYOUT_CLASSES.index(plane.label)]  # HxW
+    (class_masks: per LAYOUT_CLASSES entry, the (H, W) pixels labelled so; then other's)."""
+    index = len(LAYOUT_CLASSES) if plane.label == CLUTTER_PLANE_LABEL else LAYOUT_CLASSES.index(plane.label)
+    mask = plane.mask & class_masks[index]  # HxW
     return replace(plane, mask=mask, pixels=int(np.count_nonzero(mask)))
 
 
