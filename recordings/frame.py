@@ -14,9 +14,9 @@ import numpy as np
 import numpy.typing as npt
 
 LAYOUT_CLASSES: tuple[str, ...] = ("wall", "floor", "ceiling")
+"""Order of the layout heat-map channels; label ids are 1 + index (0 is other)."""
 CLUTTER_PLANE_LABEL = "clutter"
 """Label of the planes fitted to the layout's other pixels (upright furniture fronts, doors)."""
-"""Order of the layout heat-map channels; label ids are 1 + index (0 is other)."""
 
 LABEL_OTHER, LABEL_WALL, LABEL_FLOOR, LABEL_CEILING = 0, 1, 2, 3
 

@@ -690,8 +690,8 @@ def _judge_in_surfaces(
         if not holding:
             continue
         if excluded is None and cfg.exclude_plane_pixels and walls_pixels is not None:
-            # the surfaces' inliers (cut to the current layout: whoever stands in front keeps their
-            # pixels) besides the walls': a door's pixels off its plane by more than the band at range
+            # the surfaces' inliers besides the walls' (the band test alone leaves a door's pixels
+            # that lie off its plane by more than the band, at range)
             excluded = walls_pixels.copy()
             for index in surfaces.plane_index.tolist():
                 mask = planes[index].mask

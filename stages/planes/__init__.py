@@ -180,9 +180,10 @@ def fit_planes(
 
 
 def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Frame]:
-    """Adds `planes` (walls first, then floor, ceiling; each largest first) to every frame with depth and
-    layout heat maps, and `timings_ms["planes"]`. Frames without depth or layout pass through unchanged.
-    The numba kernels are loaded (or compiled) before the first frame, outside its timing."""
+    """Adds `planes` (walls first, then floor, ceiling, then with fit_clutter the clutter planes; each
+    largest first) to every frame with depth and layout heat maps, and `timings_ms["planes"]`. Frames
+    without depth or layout pass through unchanged. The numba kernels are loaded (or compiled) before
+    the first frame, outside its timing."""
     from stages.planes import kernels
 
     warm_up()
