@@ -252,6 +252,18 @@ def framing(
     return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _in_extent(px, py, pz, j, origins, basis, edge_normals, edge_offsets, tolerance_m):  # -> bool
+    """Whether the point (px, py, pz) on plane j lies inside its extent polygon grown by tolerance_m."""
+    hx, hy, hz = px - origins[j, 0], py - origins[j, 1], pz - origins[j, 2]
+    a = hx * basis[j, 0, 0] + hy * basis[j, 0, 1] + hz * basis[j, 0, 2]
+    b = hx * basis[j, 1, 0] + hy * basis[j, 1, 1] + hz * basis[j, 1, 2]
+    for e in range(4):
+        if a * edge_normals[j, e, 0] + b * edge_normals[j, e, 1] + edge_offsets[j, e] < -tolerance_m:
+            return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def judge_points(
     points, normals, offsets, has_extent, origins, basis, edge_normals, edge_offsets,
@@ -282,17 +294,8 @@ def judge_points(
             if not (np.isfinite(t) and t > 0):
                 continue
             if has_extent[j]:
-                hx = x * t - origins[j, 0]
-                hy = y * t - origins[j, 1]
-                hz = z * t - origins[j, 2]
-                a = hx * basis[j, 0, 0] + hy * basis[j, 0, 1] + hz * basis[j, 0, 2]
-                b = hx * basis[j, 1, 0] + hy * basis[j, 1, 1] + hz * basis[j, 1, 2]
-                inside = True
-                for e in range(4):
-                    if a * edge_normals[j, e, 0] + b * edge_normals[j, e, 1] + edge_offsets[j, e] < -extent_tolerance_m:
-                        inside = False
-                        break
-                if not inside:
+                if not _in_extent(x * t, y * t, z * t, j, origins, basis, edge_normals, edge_offsets,
+                                  extent_tolerance_m):
                     continue
             if signed < best_ext:
                 best_ext, deciding_ext[i] = signed, j
@@ -359,16 +362,10 @@ def surfaces_holding(
             if not (reach > 0.0 and np.isfinite(reach)):
                 ok = False
                 break
-            hx = center[0] + reach * directions[c, 0] - origins[j, 0]
-            hy = center[1] + reach * directions[c, 1] - origins[j, 1]
-            hz = center[2] + reach * directions[c, 2] - origins[j, 2]
-            a = hx * basis[j, 0, 0] + hy * basis[j, 0, 1] + hz * basis[j, 0, 2]
-            b = hx * basis[j, 1, 0] + hy * basis[j, 1, 1] + hz * basis[j, 1, 2]
-            for e in range(4):
-                if a * edge_normals[j, e, 0] + b * edge_normals[j, e, 1] + edge_offsets[j, e] < -tolerance_m:
-                    ok = False
-                    break
-            if not ok:
+            if not _in_extent(center[0] + reach * directions[c, 0], center[1] + reach * directions[c, 1],
+                              center[2] + reach * directions[c, 2], j, origins, basis, edge_normals, edge_offsets,
+                              tolerance_m):
+                ok = False
                 break
         held[j] = ok
     return held
