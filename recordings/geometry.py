@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import Intrinsics
+from recordings.frame import Intrinsics, Plane
 
 
 @lru_cache(maxsize=16)
@@ -40,3 +41,15 @@ def project(
         u = intrinsics.fx * points_m[..., 0] / z + intrinsics.cx
         v = intrinsics.fy * points_m[..., 1] / z + intrinsics.cy
     return np.stack([u, v], axis=-1)
+
+
+def up_direction(planes: Sequence[Plane]) -> npt.NDArray[np.float64]:
+    """The room's up direction in the camera frame: the largest floor's normal (it points toward
+    the camera, i.e. up), else minus the largest ceiling's, else the camera's -y."""
+    for label, sign in (("floor", 1.0), ("ceiling", -1.0)):
+        found = [p for p in planes if p.label == label]
+        if found:
+            largest = max(found, key=lambda p: p.pixels)
+            normal = np.asarray(largest.normal, np.float64)
+            return sign * normal / np.linalg.norm(normal)
+    return np.array([0.0, -1.0, 0.0])

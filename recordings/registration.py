@@ -105,6 +105,17 @@ class Registration:
         window = _box_window(self.box_constants, *_box_floats(box), float(z_m), float(z_m), 0, 1)
         return None if window[0] < 0 else window
 
+    def color_corner_rays(
+        self, box: npt.NDArray[np.floating]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Color box -> (the color camera's center (3,), the directions (4, 3) of the rays through
+        the box's corners x0y0, x1y0, x0y1, x1y1), in the depth camera's frame."""
+        k = self.box_constants
+        x0, y0, x1, y1 = _box_floats(box)
+        corners = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]], np.float64)
+        rays = np.column_stack([(corners[:, 0] - k[2]) / k[0], (corners[:, 1] - k[3]) / k[1], np.ones(4)])
+        return k[19:22].copy(), np.ascontiguousarray(rays @ k[10:19].reshape(3, 3).T)
+
     def _whole_image(self) -> tuple[int, int, int, int]:
         return 0, self.depth_intrinsics.height, 0, self.depth_intrinsics.width
 

@@ -28,6 +28,7 @@ from recordings.frame import (
     Verdicts,
     labels_from_heatmaps,
 )
+from recordings.geometry import up_direction
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
 from stages.classify.kernels import (
@@ -171,18 +172,6 @@ def _plane_geometry(
         _GEOMETRY.clear()
     _GEOMETRY[key] = (plane.normal, plane.extent_m, normal, polygon)
     return normal, polygon
-
-
-def up_direction(planes: tuple[Plane, ...]) -> npt.NDArray[np.float64]:
-    """The room's up direction in the camera frame: the largest floor's normal (it points toward
-    the camera, i.e. up), else minus the largest ceiling's, else the camera's -y."""
-    for label, sign in (("floor", 1.0), ("ceiling", -1.0)):
-        found = [p for p in planes if p.label == label]
-        if found:
-            largest = max(found, key=lambda p: p.pixels)
-            normal = np.asarray(largest.normal, np.float64)
-            return sign * normal / np.linalg.norm(normal)
-    return np.array([0.0, -1.0, 0.0])
 
 
 Vec = tuple[float, float, float]
@@ -645,14 +634,7 @@ def surfaces_holding_box(
     color camera, all meet inside the extent polygon grown by tolerance_m: a mirror's image lies
     within the surface that holds the mirror; a person behind a table's front or a sofa's back
     rises above it, a person beside a wardrobe reaches past its side."""
-    c = registration.color_intrinsics
-    rotation = np.asarray(registration.color_from_depth.rotation, np.float64)
-    translation = np.asarray(registration.color_from_depth.translation_m, np.float64)
-    center = -rotation.T @ translation  # the color camera in the depth frame
-    x0, y0, x1, y1 = box.tolist()
-    pixels = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]], np.float64)
-    rays = np.column_stack([(pixels[:, 0] - c.cx) / c.fx, (pixels[:, 1] - c.cy) / c.fy, np.ones(4)])
-    directions = np.ascontiguousarray(rays @ rotation)  # 4x3: R^T applied to each ray
+    center, directions = registration.color_corner_rays(box)
     held = surfaces_holding(center, directions, surfaces.normals, surfaces.offsets_m, surfaces.has_extent,
                             surfaces.origins_m, surfaces.basis, surfaces.edge_normals, surfaces.edge_offsets,
                             float(tolerance_m))
@@ -672,32 +654,34 @@ def _judge_in_surfaces(
     depth_mm: npt.NDArray[np.uint16], boxes: npt.NDArray[np.float64], points: npt.NDArray[np.float64],
     known: npt.NDArray[np.bool_], verdict: list[Verdict], margin_m: npt.NDArray[np.float64],
     plane_index: npt.NDArray[np.int32], deciding: npt.NDArray[np.intp], planes: tuple[Plane, ...],
-    surfaces: WallSet, walls_pixels: npt.NDArray[np.bool_] | None, registration: Registration,
+    surfaces: WallSet, walls_excluded: npt.NDArray[np.bool_] | None, registration: Registration,
     cfg: ClassifyConfig, kernel: bool,
 ) -> None:
     """cfg.clutter_check, in place: a box judged real that lies within an upright clutter surface
     (a wardrobe door) and whose point, taken again without that surface's own pixels (else the door
     is the near mode), is behind the surface by more than the margin, the line of sight crossing it
-    within its extent: the image in a mirror set in that surface, `reflected`."""
+    within its extent: the image in a mirror set in that surface, `reflected`. `walls_excluded`: the
+    frame's plane-pixel exclusion (None: none)."""
     if len(surfaces) == 0:
         return
     tight = replace(cfg, extent_tolerance_m=cfg.clutter_extent_tolerance_m)
-    excluded: npt.NDArray[np.bool_] | None = None
+    surfaces_excluded: npt.NDArray[np.bool_] | None = None
     for i in np.flatnonzero(known).tolist():
         if verdict[i] != "real":
             continue
         holding = surfaces_holding_box(boxes[i], surfaces, registration, tight.extent_tolerance_m)
         if not holding:
             continue
-        if excluded is None and cfg.exclude_plane_pixels and walls_pixels is not None:
+        if surfaces_excluded is None and walls_excluded is not None:
             # the surfaces' inliers besides the walls' (the band test alone leaves a door's pixels
             # that lie off its plane by more than the band, at range)
-            excluded = walls_pixels.copy()
+            surfaces_excluded = walls_excluded.copy()
             for index in surfaces.plane_index.tolist():
                 mask = planes[index].mask
-                if mask is not None and mask.shape == excluded.shape:
-                    excluded |= mask
-        point = (_kernel_point if kernel else _numpy_point)(depth_mm, boxes[i], excluded, surfaces, registration, cfg)[0]
+                if mask is not None and mask.shape == surfaces_excluded.shape:
+                    surfaces_excluded |= mask
+        point = (_kernel_point if kernel else _numpy_point)(
+            depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
         if not np.isfinite(point).all():
             continue
         behind = judge(point[None], surfaces, tight, kernel)
@@ -805,11 +789,8 @@ def classify_frame(
     if cfg.clutter_check and cfg.rule == "extent":
         if surfaces is None or dropped:
             surfaces = clutter_surfaces(planes, cfg, dropped)
-        walls_pixels = walls.plane_pixels
-        if walls_pixels is not None and walls_pixels.shape != depth_mm.shape:
-            walls_pixels = None
         _judge_in_surfaces(depth_mm, boxes, points, known, verdict, margin_m, plane_index, deciding, planes,
-                           surfaces, walls_pixels, registration, cfg, kernel)
+                           surfaces, excluded, registration, cfg, kernel)
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
     reflected = np.array([v == "reflected" for v in verdict]) & known

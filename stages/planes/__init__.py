@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from recordings.frame import CLUTTER_PLANE_LABEL, LAYOUT_CLASSES, Frame, Plane
-from recordings.geometry import depth_to_points_m
+from recordings.geometry import depth_to_points_m, up_direction
 
 __all__ = ["PlanesConfig", "fit_planes", "fit_planes_stage", "warm_up"]
 
@@ -220,12 +220,9 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
 
 def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
     """The clutter planes that could hold a mirror: upright (normal within clutter_max_tilt_deg of
-    horizontal; the largest floor's normal is up, without a floor the camera's -y) and at least
-    clutter_min_size_m in extent."""
-    floors = [p for p in layout_planes if p.label == "floor"]
-    up = (np.asarray(max(floors, key=lambda p: p.pixels).normal, np.float64) if floors
-          else np.array([0.0, -1.0, 0.0]))
-    up /= np.linalg.norm(up)
+    horizontal, up as recordings.geometry.up_direction gives it) and at least clutter_min_size_m in
+    extent."""
+    up = up_direction(layout_planes)
     limit = np.sin(np.deg2rad(cfg.clutter_max_tilt_deg))
     kept = []
     for plane in planes:
