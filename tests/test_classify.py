@@ -23,7 +23,7 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
-from stages.classify.kernels import mask_pixels_in_windows
+from stages.classify.kernels import connects_in_front, mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
 )
@@ -136,6 +136,47 @@ def test_reflection_in_a_mirror_above_the_floor_stays_reflected_with_the_opening
     assert v.verdict == ("reflected",) and v.margin_m[0] < -0.8
 
 
+def opening_walk(depth_m: np.ndarray, seed: tuple[int, int], seed_z_m: float,
+                 far_step_m: float = CFG.opening_far_step_m) -> int:
+    """The opening check's walk over a depth image whose rays all point along z, against the plane
+    z = 2.5 (its camera's side: z < 2.5); 5 cm on the camera's side counts as reached."""
+    depth_mm = np.round(depth_m * 1000).astype(np.uint16)
+    rays = np.zeros((*depth_mm.shape, 3))
+    rays[..., 2] = 1.0
+    return int(connects_in_front(depth_mm, rays, np.array([0.0, 0.0, -1.0]), 2.5, seed[0], seed[1], 4, seed_z_m,
+                                 CFG.mode_half_width_m, CFG.opening_step_fraction, CFG.opening_step_floor_m,
+                                 far_step_m, 0.05, CFG.opening_max_pixels))
+
+
+def test_the_opening_walk_steps_past_the_front_of_a_leg_onto_the_floor_never_onto_a_nearer_edge() -> None:
+    # a leg at 2.82 m (rows 0-19) above the floor seen just past it, 12 cm farther (2.94 m), which
+    # then comes nearer row by row (3 cm a row) to the camera's side of the wall plane at 2.5 m:
+    # a person seen through a door (seed 505 h02). In a mirror the image's edge is a *nearer* jump.
+    depth_m = np.full((40, 12), 2.82)
+    depth_m[20:] = (2.94 - 0.03 * np.arange(20))[:, None]
+    assert opening_walk(depth_m, (5, 6), 2.82) == 1
+    assert opening_walk(depth_m, (5, 6), 2.82, far_step_m=0.0) == 0  # the step alone: stuck on the leg
+    mirror = depth_m.copy()
+    mirror[20:] = 2.40  # the wall below the mirror, 42 cm nearer than the image's feet
+    assert opening_walk(mirror, (5, 6), 2.82) == 0
+
+
+def test_the_opening_walk_starts_from_the_persons_pixels_behind_the_wall_only() -> None:
+    # a reflection at 2.65 m whose seed window also holds wall pixels at 2.45 m, within the seed
+    # tolerance of its depth but on the camera's side of the plane: starting there would reach the
+    # room at once; the walk starts from the image's pixels only, which the wall's edge closes in
+    depth_m = np.full((30, 30), 2.45)
+    depth_m[5:25, 5:15] = 2.65
+    assert opening_walk(depth_m, (15, 13), 2.65) == 0
+    # an isolated speck next to the seed (a flying pixel) no longer decides alone: every pixel of
+    # the person near the seed starts the walk
+    standing = np.full((30, 30), 2.65)
+    standing[20:] = (2.65 - 0.03 * np.arange(10))[:, None]  # the floor at the feet, coming nearer
+    assert opening_walk(standing, (15, 15), 2.65) == 1
+    standing[15, 15] = 2.80
+    assert opening_walk(standing, (15, 15), 2.78) == 1
+
+
 def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float = 0.6,
                         center_m: tuple[float, float] = (0.0, 0.0)) -> Scene:
     """A room (back wall at z 6, floor 1.2 m below the camera); a free-standing mirror at z 2.5 seen
@@ -205,6 +246,24 @@ def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() ->
     assert v.verdict == ("reflected",) and v.verdict_infinite == ("real",)
     assert v.plane_index[0] == -1 and v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.05)
     assert verdicts_of(framed_mirror_scene(True), dataclasses.replace(CFG, framed_check=False)).verdict == ("real",)
+
+
+def beyond_range(scene: Scene, range_m: float = 4.5) -> Scene:
+    """The scene as the sensor returns it: no depth beyond its range."""
+    depth_mm = np.where(scene.depth_mm > range_m * 1000, 0, scene.depth_mm).astype(np.uint16)
+    return dataclasses.replace(scene, depth_mm=depth_mm)
+
+
+def test_a_mirror_whose_reflected_room_returns_no_depth_is_still_closed_by_its_frame() -> None:
+    # the reflected room (the back wall at 6 m, the floor beyond 4.5 m) returns nothing: only the
+    # person's image has depth inside the frame; the region behind them runs on through the pixels
+    # without depth to the frame on every side
+    scene = beyond_range(framed_mirror_scene(with_frame=True))
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_through_no_depth=False)).verdict == ("real",)
+    # without the frame the pixels without depth lead on into the room: real
+    assert verdicts_of(beyond_range(framed_mirror_scene(with_frame=False))).verdict == ("real",)
 
 
 def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> None:

@@ -85,6 +85,10 @@ class ClassifyConfig:
     changes ~3 cm per pixel row; a mirror's edge jumps by tens of cm)."""
     opening_step_floor_m: float = 0.01
     """See opening_step_fraction."""
+    opening_far_step_m: float = 0.15
+    """Opening check: a neighbour may also lie farther by up to this much more than the step (the
+    floor seen just past the front of a foot or a shin); a step to a nearer surface never may (a
+    mirror's edge)."""
     opening_max_pixels: int = 40000
     """Opening check: a walk that visits this many pixels without reaching the camera's side stops
     (the verdict stands)."""
@@ -104,6 +108,10 @@ class ClassifyConfig:
     default: on seed 101 it flags 11.8 points more reflections (none more on seed 202 or held-out),
     but every person near a side border then costs a walk over the room (classify +0.3-0.5 ms a
     frame on seeds 101 and 202)."""
+    framed_through_no_depth: bool = True
+    """Framed check: pixels without depth belong to the region behind the person (a reflected room
+    beyond the sensor's 4.5 m returns nothing, yet lies behind the mirror); the frame is what is
+    nearer than the person around both."""
     clutter_check: bool = True
     """With the planes stage's clutter planes (PlanesConfig.fit_clutter): a person judged real whose
     box lies within an upright clutter surface's extent (wardrobe door, cupboard front) and whose

@@ -587,7 +587,7 @@ def seen_through_opening(
     z = float(point_m[2])
     reached = connects_in_front(
         depth_mm, registration.rays, walls.normals[row], float(walls.offsets_m[row]), seed[0], seed[1], 4, z,
-        cfg.mode_half_width_m, cfg.opening_step_fraction, cfg.opening_step_floor_m,
+        cfg.mode_half_width_m, cfg.opening_step_fraction, cfg.opening_step_floor_m, cfg.opening_far_step_m,
         _behind_margin(z, cfg), cfg.opening_max_pixels,
     )
     return bool(reached == 1)
@@ -612,7 +612,7 @@ def framed_margin_m(
     status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, z - _behind_margin(z, cfg), max_pixels,
-        0b1100 if cfg.framed_lateral_edge else 0,
+        0b1100 if cfg.framed_lateral_edge else 0, cfg.framed_through_no_depth,
     )
     if status != 1 or pixels < min_pixels:
         return None

@@ -100,30 +100,31 @@ def box_reference_point(
 @njit(cache=True, nogil=True)
 def connects_in_front(
     depth_mm, rays, normal, offset_m, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m,
-    step_fraction, step_floor_m, front_m, max_pixels,
+    step_fraction, step_floor_m, far_step_m, front_m, max_pixels,
 ):  # -> 1 reached the camera's side of the plane, 0 did not, -1 no seed pixel
-    """From a depth pixel near (seed_r, seed_c) within seed_tolerance_m of seed_z_m, walk 4-neighbours
-    whose depth differs by at most step_fraction * z + step_floor_m (one continuous surface: a body,
-    the floor it stands on) and report whether the walk reaches a pixel at least front_m on the
-    camera's side of the plane n.X + d = 0. A person beyond a door stands on a floor that continues
-    into the room; a mirror image is bounded by the mirror's edge, a depth jump. At most max_pixels
-    are visited (then 0: undecided, the verdict stands)."""
+    """From every depth pixel within seed_radius of (seed_r, seed_c) whose depth is within
+    seed_tolerance_m of seed_z_m and which lies behind the plane n.X + d = 0 (the person's own
+    surface, never the wall around them), walk 4-neighbours whose depth differs by at most
+    step_fraction * z + step_floor_m, or which are farther by at most far_step_m more (one continuous
+    surface: a body, the floor it stands on, seen past the front of a leg), and report whether the walk
+    reaches a pixel at least front_m on the camera's side of the plane. A person beyond a door stands
+    on a floor that continues into the room; a mirror image is bounded by the mirror's edge, a jump
+    to a *nearer* surface. At most max_pixels are visited (then 0: undecided, the verdict stands)."""
     h, w = depth_mm.shape
-    best_r, best_c, best_d = -1, -1, 1 << 30
+    visited = np.zeros((h, w), np.bool_)
+    queue = np.empty(max_pixels + (2 * seed_radius + 1) ** 2, np.int64)
+    head, tail = 0, 0
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
         for c in range(max(seed_c - seed_radius, 0), min(seed_c + seed_radius + 1, w)):
             z = depth_mm[r, c] * 1e-3
             if z > 0 and abs(z - seed_z_m) <= seed_tolerance_m:
-                d = (r - seed_r) * (r - seed_r) + (c - seed_c) * (c - seed_c)
-                if d < best_d:
-                    best_r, best_c, best_d = r, c, d
-    if best_r < 0:
+                signed = (normal[0] * rays[r, c, 0] + normal[1] * rays[r, c, 1] + normal[2] * rays[r, c, 2]) * z + offset_m
+                if signed < 0.0:
+                    visited[r, c] = True
+                    queue[tail] = r * w + c
+                    tail += 1
+    if tail == 0:
         return -1
-    visited = np.zeros((h, w), np.bool_)
-    queue = np.empty(max_pixels, np.int64)
-    queue[0] = best_r * w + best_c
-    visited[best_r, best_c] = True
-    head, tail = 0, 1
     while head < tail:
         index = queue[head]
         head += 1
@@ -136,7 +137,7 @@ def connects_in_front(
             if rr < 0 or rr >= h or cc < 0 or cc >= w or visited[rr, cc]:
                 continue
             zn = depth_mm[rr, cc] * 1e-3
-            if zn <= 0 or abs(zn - z) > step:
+            if zn <= 0 or z - zn > step or zn - z > step + far_step_m:
                 continue
             visited[rr, cc] = True
             signed = (normal[0] * rays[rr, cc, 0] + normal[1] * rays[rr, cc, 1] + normal[2] * rays[rr, cc, 2]) * zn + offset_m
@@ -152,7 +153,7 @@ def connects_in_front(
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    frame_z_m, max_pixels, open_sides,
+    frame_z_m, max_pixels, open_sides, through_no_depth,
 ):  # -> (status, pixels, nearer, border, sides, frame_z_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
@@ -165,7 +166,10 @@ def framing(
     neighbour, and their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit
     mask of the image borders (top, bottom, left, right) the region reaches. One straight path from
     the seed may reach the border without meeting the frame if that border is in the `open_sides`
-    mask and the region reaches it (it ran through the region, not through pixels without depth)."""
+    mask and the region reaches it (it ran through the region, not through pixels without depth).
+    With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
+    the sensor's range: no return, but behind the mirror), as if infinitely far: from one, any
+    neighbour nearer than frame_z_m is the frame, any other joins; `pixels` counts those with depth."""
     h, w = depth_mm.shape
     best_r, best_c, best_d = -1, -1, 1 << 30
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
@@ -203,7 +207,7 @@ def framing(
     near_c = np.empty(4 * max_pixels, np.int32)
     queue[0] = best_r * w + best_c
     visited[best_r, best_c] = True
-    head, tail, nearer, border, near_sum, edges = 0, 1, 0, 0, 0.0, 0
+    head, tail, nearer, border, near_sum, edges, no_depth = 0, 1, 0, 0, 0.0, 0, 0
     r_min, r_max, c_min, c_max = best_r, best_r, best_c, best_c
     while head < tail:
         index = queue[head]
@@ -211,7 +215,7 @@ def framing(
         r, c = index // w, index % w
         r_min, r_max, c_min, c_max = min(r_min, r), max(r_max, r), min(c_min, c), max(c_max, c)
         z = depth_mm[r, c] * 1e-3
-        step = step_fraction * z + step_floor_m
+        step = step_fraction * z + step_floor_m if z > 0 else np.inf
         for k in range(4):
             rr = r + (1 if k == 0 else -1 if k == 1 else 0)
             cc = c + (1 if k == 2 else -1 if k == 3 else 0)
@@ -223,8 +227,16 @@ def framing(
                 continue
             zn = depth_mm[rr, cc] * 1e-3
             if zn <= 0:
-                continue
-            if zn < z - step:
+                if not through_no_depth:
+                    continue
+                no_depth += 1
+            elif z <= 0:
+                if zn < frame_z_m:
+                    near_r[nearer], near_c[nearer] = rr, cc
+                    nearer += 1
+                    near_sum += zn
+                    continue
+            elif zn < z - step:
                 if zn < frame_z_m:
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
@@ -249,7 +261,7 @@ def framing(
             sides |= 4
         if near_c[i] >= c_max - band_c:
             sides |= 8
-    return 1, tail, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
+    return 1, tail - no_depth, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
 
 
 @njit(cache=True, nogil=True, inline="always")
