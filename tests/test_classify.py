@@ -275,28 +275,38 @@ def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> 
     assert verdicts_of(scene, dataclasses.replace(CFG, min_support_fraction=0.0)).verdict == ("reflected",)
 
 
-LATERAL = dataclasses.replace(CFG, framed_lateral_edge=True)
+NO_BORDER = dataclasses.replace(CFG, framed_picture_border=False)
 
 
 def test_a_mirror_cut_off_by_the_side_of_the_picture_is_closed_by_the_border() -> None:
     # the mirror stands at the right edge of the depth image (its right bar is out of view): the
     # frame closes the top, bottom and left of the region behind the person, the border the right
     scene = framed_mirror_scene(with_frame=True, hole_x_m=0.35, center_m=(1.6, 0.0))
-    v = verdicts_of(scene, LATERAL)
+    v = verdicts_of(scene)
     assert v.verdict == ("reflected",) and v.plane_index[0] == -1
     assert v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.1)
-    assert verdicts_of(scene).verdict == ("real",)  # the default: the border never closes a side
+    assert verdicts_of(scene, NO_BORDER).verdict == ("real",)
 
 
-def test_a_region_that_only_the_top_of_the_picture_closes_is_no_mirror_image() -> None:
-    # the same frame cut off by the top of the picture: a real person's background (the walls)
-    # leads up to the top border as well, so the top never stands in for the frame
-    v = verdicts_of(framed_mirror_scene(with_frame=True, hole_y_m=0.6, center_m=(0.0, -1.0)), LATERAL)
-    assert v.verdict == ("real",)
+def test_a_mirror_cut_off_by_the_top_of_the_picture_is_closed_by_the_border() -> None:
+    scene = framed_mirror_scene(with_frame=True, hole_y_m=0.6, center_m=(0.0, -1.0))
+    assert verdicts_of(scene).verdict == ("reflected",)
+    assert verdicts_of(scene, NO_BORDER).verdict == ("real",)
+
+
+def test_a_person_seen_through_a_doorway_cut_off_by_the_top_of_the_picture_is_real() -> None:
+    # the doorway's jambs close the region on the left and right and the top of the picture cuts it
+    # off, but the floor of the next room runs on through the door to the bottom of the picture
+    jambs = [wall_z(4.0, (-4.0, -1.4), (-3.0, 1.2)), wall_z(4.0, (-0.4, 4.0), (-3.0, 1.2))]  # to the top
+    quads = [*jambs, floor_y(1.2, (-4.0, 4.0), (0.5, 8.0)), wall_z(8.0, (-6.0, 6.0), (-6.0, 3.0), "other")]
+    scene = build_scene(quads, [[0, 1]], [(-0.9, 0.35, 5.0)])
+    assert verdicts_of(scene, dataclasses.replace(CFG, opening_check=False)).verdict == ("reflected",)  # behind the wall
+    v = verdicts_of(scene)
+    assert v.verdict == ("real",) and v.plane_index[0] == 0  # the opening check, and no frame
 
 
 def test_a_person_at_the_side_of_the_picture_in_the_open_room_is_real() -> None:
-    v = verdicts_of(framed_mirror_scene(with_frame=False, hole_x_m=0.35, center_m=(1.6, 0.0)), LATERAL)
+    v = verdicts_of(framed_mirror_scene(with_frame=False, hole_x_m=0.35, center_m=(1.6, 0.0)))
     assert v.verdict == ("real",) and v.plane_index[0] == 0
 
 

@@ -167,10 +167,10 @@ def test_classify_options_reach_the_config() -> None:
         return build_config(build_parser().parse_args(["run", "in", "--out", "out", *flags])).classify
 
     default = classify_of()
-    assert default.rule == "extent" and default.opening_check and not default.framed_lateral_edge
+    assert default.rule == "extent" and default.opening_check and default.framed_picture_border
     assert default.clutter_check
-    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--framed-side-border", "--no-clutter-check")
-    assert chosen.rule == "infinite" and not chosen.opening_check and chosen.framed_lateral_edge
+    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--no-framed-border", "--no-clutter-check")
+    assert chosen.rule == "infinite" and not chosen.opening_check and not chosen.framed_picture_border
     assert not chosen.clutter_check
     planes = build_config(build_parser().parse_args(["run", "in", "--out", "out", "--no-clutter-check"])).planes
     assert planes is not None and not planes.fit_clutter

@@ -37,10 +37,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-clutter-check", action="store_true",
                    help="fit no planes to furniture fronts (wardrobe doors) and do not call people seen within "
                         "them reflected, see ClassifyConfig.clutter_check")
-    p.add_argument("--framed-side-border", action="store_true",
-                   help="framed check: the left or right border of the picture may close one side of the region "
-                        "behind a person (a mirror cut off by the field of view); slower, see "
-                        "ClassifyConfig.framed_lateral_edge")
+    p.add_argument("--no-framed-border", action="store_true",
+                   help="framed check: never let the top, left or right border of the picture close one side of "
+                        "the region behind a person (a mirror cut off by the field of view), see "
+                        "ClassifyConfig.framed_picture_border")
     p.add_argument("--smooth-window", type=int, default=0,
                    help="smooth verdicts along each track over this many frames (majority); 0: off")
     p.add_argument("--rerun", default="save", help="save (DIR/<recording>.rrd) | spawn | connect[=URL] | off")
@@ -91,7 +91,7 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
         planes = PlanesConfig(fit_clutter=not args.no_clutter_check)
         classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
                                   opening_check=not args.no_opening_check,
-                                  framed_lateral_edge=args.framed_side_border,
+                                  framed_picture_border=not args.no_framed_border,
                                   clutter_check=not args.no_clutter_check)
     rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,

@@ -101,13 +101,15 @@ class ClassifyConfig:
     everywhere. The region must hold at least min_support_fraction of the box's area (in depth
     pixels): a speck of a body walled in by nearer furniture is not a mirror's image. Such a verdict
     has plane -1 and margin_m = the frame's mean depth minus the person's."""
-    framed_lateral_edge: bool = False
-    """Framed check: the left or right border of the picture may close the region in place of the
-    frame (a free-standing or wardrobe mirror cut off by the field of view); the top and bottom
-    never do (a real person's background leads up the walls and along the floor to them). Off by
-    default: on seed 101 it flags 11.8 points more reflections (none more on seed 202 or held-out),
-    but every person near a side border then costs a walk over the room (classify +0.3-0.5 ms a
-    frame on seeds 101 and 202)."""
+    framed_picture_border: bool = True
+    """Framed check: the top, left or right border of the picture may close one side of the region
+    in place of the frame (a tall or near mirror cut off by the field of view: the frame closes the
+    other three sides), never the bottom (a person's own floor leads there). Straight paths from the
+    person that meet no jump to a nearer surface rule the frame out before any walk (a real person's
+    background leads on over the walls), and a walk that reaches two borders stops: the open room.
+    Seeds 101 / 202 / 505 / 606: reflections flagged +10.7 / 0 / 0 / +21.4 points, real people
+    flagged +2 / 0 / 0 / +1 (a person seen through a doorway cut off by the top of the picture with
+    a table in front of their legs; a real person whose box reaches into a mirror beside them)."""
     framed_through_no_depth: bool = True
     """Framed check: pixels without depth belong to the region behind the person (a reflected room
     beyond the sensor's 4.5 m returns nothing, yet lies behind the mirror); the frame is what is
@@ -122,8 +124,9 @@ class ClassifyConfig:
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""
-    framed_max_fraction: float = 0.25
-    """Framed check: the largest region (fraction of the depth image) that can be a mirror's image."""
+    framed_max_fraction: float = 0.5
+    """Framed check: the largest region (fraction of the depth image) that can be a mirror's image
+    (a free-standing mirror 1.5 m from the camera fills a third of the picture)."""
     min_support_fraction: float = 0.2
     """A box whose reference point rests on fewer depth pixels than this fraction of its area
     (at that depth) is checked against the layout as above."""

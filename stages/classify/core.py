@@ -609,19 +609,17 @@ def framed_margin_m(
         return None
     z = float(point_m[2])
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
+    open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
     status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
-        cfg.opening_step_floor_m, z - _behind_margin(z, cfg), max_pixels,
-        0b1100 if cfg.framed_lateral_edge else 0, cfg.framed_through_no_depth,
+        cfg.opening_step_floor_m, z - _behind_margin(z, cfg), max_pixels, open_borders, cfg.framed_through_no_depth,
     )
     if status != 1 or pixels < min_pixels:
         return None
     closed = sides == 0b1111 and border * 10 <= nearer
-    if not closed and cfg.framed_lateral_edge:
-        # A mirror cut off by the left or right edge of the picture: the frame closes the other
-        # three sides. A real person's background leads up the walls to the top of the picture
-        # and along the floor to its bottom, so those borders never stand in for the frame.
-        closed = edges in (0b0100, 0b1000) and (sides | edges) == 0b1111
+    if not closed and edges & open_borders and edges & (edges - 1) == 0:
+        # one border of the picture stands in for the side of the frame cut off by the field of view
+        closed = (sides | edges) == 0b1111
     if not closed:
         return None
     return float(frame_z_m) - z

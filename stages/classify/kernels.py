@@ -150,6 +150,20 @@ def connects_in_front(
     return 0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _solid(depth_mm, r, c, frame_z_m):  # -> bool
+    """Whether the nearer pixel (r, c) belongs to a surface (two of its 4-neighbours are nearer than
+    frame_z_m as well: a frame's bar, a wall), not a lone outlier of the sensor's noise."""
+    h, w = depth_mm.shape
+    count = 0
+    for k in range(4):
+        rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+        cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+        if 0 <= rr < h and 0 <= cc < w and 0 < depth_mm[rr, cc] * 1e-3 < frame_z_m:
+            count += 1
+    return count >= 2
+
+
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
@@ -182,23 +196,31 @@ def framing(
     if best_r < 0:
         return -1, 0, 0, 0, 0, np.nan, 0
     # A region closed in by the frame keeps every straight path from the seed to the image border
-    # crossing a frame pixel: one path up, down, left or right without one rules the frame out (the
-    # common case, a real person, costs four rows and columns instead of a walk over the room).
+    # crossing a frame pixel: one path up, down, left, right or along a diagonal without one rules
+    # the frame out (the common case, a real person, costs eight rays instead of a walk over the
+    # room), unless it leaves through a border of `open_sides` (all such paths through the same one).
     open_mask = 0
-    for k in range(4):
-        dr = 1 if k == 0 else -1 if k == 1 else 0
-        dc = 1 if k == 2 else -1 if k == 3 else 0
-        r, c, blocked = best_r + dr, best_c + dc, False
+    for k in range(8):
+        dr = (1, -1, 0, 0, 1, 1, -1, -1)[k]
+        dc = (0, 0, 1, -1, 1, -1, 1, -1)[k]
+        r, c, blocked, last = best_r + dr, best_c + dc, False, depth_mm[best_r, best_c] * 1e-3
         while 0 <= r < h and 0 <= c < w:
             zp = depth_mm[r, c] * 1e-3
-            if 0 < zp < frame_z_m:
-                blocked = True
-                break
+            if zp > 0:
+                if zp < frame_z_m and zp < last - 2.0 * (step_fraction * last + step_floor_m):
+                    # a jump to a nearer surface (the next pixel on the path nearer too: not noise)
+                    rn, cn = r + dr, c + dc
+                    zn = depth_mm[rn, cn] * 1e-3 if 0 <= rn < h and 0 <= cn < w else 0.0
+                    if zn <= 0 or zn < frame_z_m:
+                        blocked = True
+                        break
+                else:
+                    last = zp
             r += dr
             c += dc
         if not blocked:
-            side = 2 if k == 0 else 1 if k == 1 else 8 if k == 2 else 4
-            if open_mask != 0 or side & open_sides == 0:
+            side = 1 if r < 0 else 2 if r >= h else 4 if c < 0 else 8
+            if side & open_sides == 0 or (open_mask != 0 and side != open_mask):
                 return 0, 0, 0, 0, 0, np.nan, 0
             open_mask = side
     visited = np.zeros((h, w), np.bool_)
@@ -222,6 +244,8 @@ def framing(
             if rr < 0 or rr >= h or cc < 0 or cc >= w:
                 border += 1
                 edges |= 1 if rr < 0 else 2 if rr >= h else 4 if cc < 0 else 8
+                if edges & (edges - 1) != 0:
+                    return 0, tail, nearer, border, 0, np.nan, edges  # two borders: the open room
                 continue
             if visited[rr, cc]:
                 continue
@@ -232,12 +256,13 @@ def framing(
                 no_depth += 1
             elif z <= 0:
                 if zn < frame_z_m:
-                    near_r[nearer], near_c[nearer] = rr, cc
-                    nearer += 1
-                    near_sum += zn
+                    if _solid(depth_mm, rr, cc, frame_z_m):
+                        near_r[nearer], near_c[nearer] = rr, cc
+                        nearer += 1
+                        near_sum += zn
                     continue
             elif zn < z - step:
-                if zn < frame_z_m:
+                if zn < frame_z_m and zn < z - 2.0 * step and _solid(depth_mm, rr, cc, frame_z_m):
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
                     near_sum += zn
