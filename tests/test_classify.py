@@ -327,8 +327,11 @@ def test_a_reflection_seen_past_the_real_person_in_front_looks_past_them(kernel:
     v = verdicts_of(scene, kernel=kernel)
     assert v.verdict == ("real", "reflected")
     assert v.point_m[1][2] == pytest.approx(3.85, abs=0.01)
-    alone = verdicts_of(scene, dataclasses.replace(CFG, claim_overlaps=False), kernel=kernel)
+    alone = verdicts_of(scene, dataclasses.replace(CFG, claim_overlaps=False, mode_min_width_m=0.0), kernel=kernel)
     assert alone.verdict == ("real", "real") and alone.point_m[1][2] == pytest.approx(2.05, abs=0.01)
+    # the real person's share of that box is a 6 cm sliver: the width rule alone passes over it too
+    thin = verdicts_of(scene, dataclasses.replace(CFG, claim_overlaps=False), kernel=kernel)
+    assert thin.verdict == ("real", "reflected")
 
 
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:
@@ -405,6 +408,20 @@ def test_near_mode_ignores_background_seen_through_legs_and_arms() -> None:
     point = reference_point(points, CFG)
     assert point is not None and point[2] == pytest.approx(1.9, abs=0.02)
     assert abs(point[0]) < 0.1
+
+
+def test_a_thin_bar_in_front_is_passed_over_for_the_person_behind() -> None:
+    # a box at the edge of a mirror: the frame's upright bar (5 cm wide) at 1.3 m, as many points as
+    # the reflected person (45 cm wide) at 4 m; the nearest strong mode is the bar
+    rng = np.random.default_rng(3)
+    bar = np.column_stack([rng.uniform(0.25, 0.30, 500), rng.uniform(-0.8, 0.8, 500), rng.normal(1.3, 0.005, 500)])
+    person = np.column_stack([rng.uniform(-0.2, 0.25, 500), rng.uniform(-0.8, 0.8, 500), rng.normal(4.0, 0.02, 500)])
+    point = reference_point(np.vstack([bar, person]), CFG)
+    assert point is not None and point[2] == pytest.approx(4.0, abs=0.05)
+    off = reference_point(np.vstack([bar, person]), dataclasses.replace(CFG, mode_min_width_m=0.0))
+    assert off is not None and off[2] == pytest.approx(1.3, abs=0.05)
+    alone = reference_point(bar, CFG)  # no wider mode behind it: the bar, not `unknown`
+    assert alone is not None and alone[2] == pytest.approx(1.3, abs=0.05)
 
 
 def test_reference_point_degenerate_inputs() -> None:

@@ -49,6 +49,13 @@ class ClassifyConfig:
     101 / 202, reflections flagged: 0.3 -> 58 / 65 %, 0.6 -> 72 / 68 %, 0.85 -> 79 / 70 %; real
     people flagged 0.4 / 0.0 % at 0.3, 0.4 / 0.1 % above. 0.6 is the largest that keeps a person of
     thin parts in front of a wall that fills 59 % of the box (tests/test_classify.py)."""
+    mode_min_width_m: float = 0.15
+    """A strong mode whose points span less than this across (sqrt(12) x their standard deviation in
+    x) is a thin upright bar, a mirror's frame at the edge of the box, not the person: the next
+    strong mode is taken, or the thin one when no wider one follows. Seeds 101 / 202 / 505 / 606:
+    reflections flagged +2.4 / +4.9 / +4.5 / +0.4 points, real people flagged unchanged (0.10-0.20
+    gave within a point of it; requiring the width, with `unknown` when no mode has it, made 3 % more
+    detections `unknown`). 0: off."""
     mode_half_width_m: float = 0.3
     """Points within this depth of the chosen mode form the person (a body's depth extent)."""
     exclude_plane_pixels: bool = True

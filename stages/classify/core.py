@@ -69,12 +69,17 @@ def reference_point(
     right = np.concatenate([smooth[1:], [-1.0]])
     peaks = np.nonzero((smooth >= left) & (smooth > right))[0]
     strong = peaks[smooth[peaks] >= cfg.mode_fraction * smooth.max()]
+    nearest = None
     for peak in strong:  # nearest first
         mode_z = z_min + (peak + 0.5) * cfg.bin_m
         member = np.abs(z - mode_z) <= cfg.mode_half_width_m
-        if member.sum() >= min_points:
-            return np.median(points_m[member], axis=0).astype(np.float32)
-    return None
+        if member.sum() < min_points:
+            continue
+        point = np.median(points_m[member], axis=0).astype(np.float32)
+        if np.std(points_m[member, 0].astype(np.float64)) * np.sqrt(12.0) >= cfg.mode_min_width_m:
+            return point
+        nearest = point if nearest is None else nearest  # a thin bar: kept unless a wider mode follows
+    return nearest
 
 
 @dataclass(frozen=True, slots=True)
@@ -482,7 +487,7 @@ def _kernel_point(
         r.pixel_constants, r.b_u, r.b_v, r.b_w,
         r0, r1, c0, c1, stride, float(box[0]), float(box[1]), float(box[2]), float(box[3]),
         DEPTH_RANGE_M[0], DEPTH_RANGE_M[1],
-        cfg.bin_m, cfg.mode_fraction, cfg.mode_half_width_m, sampled_min_points(cfg, stride),
+        cfg.bin_m, cfg.mode_fraction, cfg.mode_half_width_m, sampled_min_points(cfg, stride), cfg.mode_min_width_m,
         *_claim_args(claimed, cfg),
     )
     return point, int(n) * stride * stride

@@ -17,7 +17,7 @@ from numba import njit
 def box_reference_point(
     depth_mm, excluded, band_normals, band_offsets, band_m, pixel_constants, b_u, b_v, b_w,
     r0, r1, c0, c1, stride, x0, y0, x1, y1, z_lo, z_hi,
-    bin_m, mode_fraction, half_width_m, min_points,
+    bin_m, mode_fraction, half_width_m, min_points, min_width_m,
     ex_x0, ex_y0, ex_x1, ex_y1, ex_z_lo, ex_z_hi,
 ):  # -> (point (3,) float64, nan if too few points; number of box points)
     # pixels inside the color box ex_* with depth in [ex_z_lo, ex_z_hi] are another detection's
@@ -72,6 +72,7 @@ def box_reference_point(
     for b in range(bins):
         smooth[b] = 0.25 * counts[b] + 0.5 * counts[b + 1] + 0.25 * counts[b + 2]
         top = max(top, smooth[b])
+    fallback = False
     for b in range(bins):
         left = smooth[b - 1] if b > 0 else -1.0
         right = smooth[b + 1] if b + 1 < bins else -1.0
@@ -92,8 +93,13 @@ def box_reference_point(
             if abs(zs[i] - mode_z) <= half_width_m:
                 mx[k], my[k], mz[k] = xs[i], ys[i], zs[i]
                 k += 1
+        thin = np.std(mx) * 3.4641016 < min_width_m  # a thin upright bar (a mirror's frame), not a person
+        if thin and fallback:
+            continue
         point[0], point[1], point[2] = np.median(mx), np.median(my), np.median(mz)
-        return point, n
+        if not thin:
+            return point, n
+        fallback = True  # the nearest mode, kept unless a wider one follows
     return point, n
 
 
