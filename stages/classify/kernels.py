@@ -179,14 +179,16 @@ def framing(
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
     step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
     nearer by more than the step, nor onto one without depth. A real person's background is the room,
-    which leads everywhere: the walk exceeds max_pixels. A mirror image is closed in by the mirror's
-    nearer edge (frame, wall, wardrobe door) on every side. Returns the number of blocked neighbours
-    nearer than frame_z_m (the frame: in front of the person), of steps off the image border, a 4-bit
-    mask of the region's sides (top, bottom, left, right band of its bounding box) that have such a
-    neighbour, and their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit
-    mask of the image borders (top, bottom, left, right) the region reaches. One straight path from
-    the seed may reach the border without meeting the frame if that border is in the `open_sides`
-    mask and the region reaches it (it ran through the region, not through pixels without depth).
+    which leads everywhere: the walk exceeds max_pixels, or reaches two borders of the image (status
+    0 at once). A mirror image is closed in by the mirror's nearer edge (frame, wall, wardrobe door)
+    on every side. Returns the number of frame pixels: blocked neighbours nearer than frame_z_m (in
+    front of the person) by more than twice the step, with two 4-neighbours nearer than frame_z_m
+    themselves (a surface, not a speck of noise); of steps off the image border; a 4-bit mask of the
+    region's sides (top, bottom, left, right band of its bounding box) that have a frame pixel, and
+    their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit mask of the image
+    borders (top, bottom, left, right) the region reaches. Before the walk, eight straight paths from
+    the seed (rows, columns, diagonals) must each meet a jump to a surface nearer than frame_z_m, or
+    leave through one border of the `open_sides` mask that the region then reaches.
     With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
     the sensor's range: no return, but behind the mirror), as if infinitely far: from one, any
     neighbour nearer than frame_z_m is the frame, any other joins; `pixels` counts those with depth."""
