@@ -3,8 +3,9 @@ fields overridden, then `pipeline eval` (Table I and the flag rates).
 
     python tools/eval_config.py SYNTH OUT [FIELD=VALUE ...]     # e.g. mode_fraction=0.6
 
-Tune on seeds 101 / 202 (`python -m pipeline synth --households 6 --seconds 20 --fps 5 --seed 101
---layout-every 1 --out SYNTH`); run the held-out seed 9001 once, with the chosen values.
+Tune on seeds 101 / 202 / 505 (`python -m pipeline synth --households 6 --seconds 20 --fps 5 --seed 101
+--layout-every 1 --out SYNTH`) and 606 (`--households 10`); run the held-out seed 9001 once, with the
+chosen values.
 """
 
 from __future__ import annotations
