@@ -78,7 +78,8 @@ def reference_point(
         point = np.median(points_m[member], axis=0).astype(np.float32)
         if np.std(points_m[member, 0].astype(np.float64)) * np.sqrt(12.0) >= cfg.mode_min_width_m:
             return point
-        nearest = point if nearest is None else nearest  # a thin bar: kept unless a wider mode follows
+        if nearest is None:
+            nearest = point  # a thin bar: kept unless a wider mode follows
     return nearest
 
 

@@ -245,7 +245,7 @@ def framing(
         r, c = index // w, index % w
         r_min, r_max, c_min, c_max = min(r_min, r), max(r_max, r), min(c_min, c), max(c_max, c)
         z = depth_mm[r, c] * 1e-3
-        step = step_fraction * z + step_floor_m if z > 0 else np.inf
+        step = step_fraction * z + step_floor_m
         for k in range(4):
             rr = r + (1 if k == 0 else -1 if k == 1 else 0)
             cc = c + (1 if k == 2 else -1 if k == 3 else 0)
@@ -262,15 +262,11 @@ def framing(
                 if not through_no_depth:
                     continue
                 no_depth += 1
-            elif z <= 0:
-                if zn < frame_z_m:
-                    if _solid(depth_mm, rr, cc, frame_z_m):
-                        near_r[nearer], near_c[nearer] = rr, cc
-                        nearer += 1
-                        near_sum += zn
-                    continue
-            elif zn < z - step:
-                if zn < frame_z_m and zn < z - 2.0 * step and _solid(depth_mm, rr, cc, frame_z_m):
+            elif (zn < frame_z_m) if z <= 0 else (zn < z - step):
+                # a nearer neighbour blocks the walk; it is frame when it is in front of the person,
+                # a clear jump (from a pixel without depth: any), and part of a surface
+                jump = z <= 0 or zn < z - 2.0 * step
+                if zn < frame_z_m and jump and _solid(depth_mm, rr, cc, frame_z_m):
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
                     near_sum += zn
