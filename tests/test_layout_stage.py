@@ -96,6 +96,60 @@ def test_a_still_room_is_reused_and_a_person_walking_does_not_break_it():
     assert np.array_equal(last.layout[:, kept].round(5), out[0].layout[:, kept].round(5))
 
 
+class FarIsWallModel:
+    """Stands in for the net where the test needs a layout with people in it: wall where the depth
+    is beyond 3 m (the room's far wall), other elsewhere (the person in front of it)."""
+
+    def predict(self, depth_mm: np.ndarray, intrinsics: Intrinsics | None = None) -> np.ndarray:
+        heat = np.zeros((len(depth_mm), 3, *depth_mm.shape[1:]), np.float32)
+        heat[:, 0] = depth_mm > 3000
+        return heat
+
+
+def test_where_a_person_stood_is_segmented_again_and_merged():
+    """Frame 0 is segmented with a person in front of the wall (other there); in frame 1 they have
+    moved left: the wall behind their old place shows, so the frame is segmented again, and merged:
+    where they stand now keeps frame 0's wall. Frame 2, without anyone, then reuses a layout with
+    wall everywhere. Without the merge, frame 1's person is a hole that frame 2 must fill again."""
+    people = [Box((x, 2.5, 0.85), (0.22, 0.15, 0.85), 0.0, 0) for x in (2.0, 1.2)]
+    depths = [noisy(room_facing_wall(boxes=(people[0],)), 0), noisy(room_facing_wall(boxes=(people[1],)), 1),
+              noisy(room_facing_wall(), 2)]
+    frames = [frame_of(d, i) for i, d in enumerate(depths)]
+    out = list(segment_layout(frames, FarIsWallModel(), LayoutConfig()))  # type: ignore[arg-type]
+    assert [f.layout_reused for f in out] == [False, False, True]
+    behind_them = (depths[2] > 3000) & (((depths[0] > 0) & (depths[0] < 3000)) | ((depths[1] > 0) & (depths[1] < 3000)))
+    assert behind_them.sum() > 4000
+    # clear of the model's 3 m edge (where noise flips it) and of pixels without depth (other to it)
+    seen = (depths[2] > 3200) & np.all([(d > 3200) | ((d > 0) & (d < 2800)) for d in depths[:2]], axis=0)
+    assert np.all(out[2].layout[0][seen] == 1.0)  # the wall behind both places too
+    standing_now = (depths[1] > 0) & (depths[1] < 2800) & (depths[2] > 3200)
+    assert standing_now.sum() > 2000 and np.all(out[1].layout[:, standing_now] == 0)  # not wall: a person
+    unmerged = list(segment_layout(frames, FarIsWallModel(), LayoutConfig(reuse_merge=False)))  # type: ignore[arg-type]
+    assert [f.layout_reused for f in unmerged] == [False, False, False]
+
+
+def test_averaged_over_segmentations_of_the_same_surface():
+    """Three segmentations of the same still room (forced by the age limit) average per pixel."""
+
+    class Drifting:
+        calls = 0
+
+        def predict(self, depth_mm: np.ndarray, intrinsics: Intrinsics | None = None) -> np.ndarray:
+            heat = np.zeros((len(depth_mm), 3, *depth_mm.shape[1:]), np.float32)
+            heat[:, 0] = (0.9, 0.3, 0.6)[Drifting.calls]
+            Drifting.calls += 1
+            return heat
+
+    frames = [frame_of(noisy(room_facing_wall(), s), s) for s in range(3)]
+    out = list(segment_layout(frames, Drifting(), LayoutConfig(reuse_max_frames=1)))  # type: ignore[arg-type]
+    assert not any(f.layout_reused for f in out)
+    steady = (frames[0].depth_mm > 0) & (frames[1].depth_mm > 0) & (frames[2].depth_mm > 0)
+    # (0.9 + 0.3) / 2, then the mean of three; the rare > 4-sigma noise pixel restarts or is an occluder
+    assert np.mean(np.isclose(out[1].layout[0][steady], 0.6)) > 0.999
+    assert np.mean(np.isclose(out[2].layout[0][steady], 0.6)) > 0.999
+    assert np.allclose(out[0].layout[0], 0.9)
+
+
 def test_a_moved_camera_or_a_changed_room_is_segmented_again():
     model = all_wall_model()
     depths = [
@@ -138,9 +192,15 @@ def test_layout_changed_by_hand():
     blind = same.copy()
     blind[:30] = 0  # most of the layout lost its depth
     assert layout_changed(reference, mask, blind, cfg).changed
-    # pixels outside the reference's layout are not compared
+    # pixels outside the reference's layout are not compared; 10 cm farther is not a person leaving
     other = farther.copy()
     assert not layout_changed(reference, mask & (np.arange(50)[:, None] >= 4), other, cfg).changed
+    left = same.copy()
+    left[:4] += 600  # 8 % of the pixels, other in the reference, now 60 cm farther: someone left
+    check = layout_changed(reference, mask & (np.arange(50)[:, None] >= 4), left, cfg)
+    assert check.changed and check.revealed_fraction == pytest.approx(0.08)
+    assert not layout_changed(reference, mask & (np.arange(50)[:, None] >= 4), left,
+                              LayoutConfig(reuse_max_revealed_fraction=0)).changed
     assert layout_changed(reference, np.zeros_like(mask), same, cfg).changed
 
 

@@ -14,8 +14,15 @@ get *farther* unless the camera or the room changed (a small `reuse_max_farther_
 Comparing with the last segmented frame, not the previous frame, means slow drift (a slow pan)
 adds up until it triggers; `reuse_max_frames` bounds the age of a reused layout regardless. A
 reused layout is zeroed where the depth is now nearer than in the segmented frame (`occluders`):
-a person who walked in front of a wall is not wall. (Where a person stood when the layout was
-segmented stays "other" until the next segmentation.)
+a person who walked in front of a wall is not wall.
+
+Where a person stood when the layout was segmented is "other" in it; when they leave, the surface
+behind shows (`revealed_fraction`) and the frame is segmented again. Successive segmentations of the
+same room are merged (`reuse_merge`): per pixel, the heat maps are averaged over the segmentations
+that saw the same surface there (the background: the farthest surface seen), a pixel that a person
+covers in the new frame keeps what earlier frames saw behind them, and a pixel whose surface lies
+farther now (the person left) starts again from the new frame. A camera that moved (layout pixels
+farther, most of them nearer or without depth) starts a new layout.
 """
 
 from __future__ import annotations
@@ -73,6 +80,21 @@ class LayoutConfig:
     """Re-segment when more than this fraction got nearer (more than people occlude)."""
     reuse_min_compared_fraction: float = 0.5
     """Re-segment when fewer than this fraction of the layout pixels still have depth."""
+    reuse_max_revealed_fraction: float = 0.02
+    """Re-segment when more than this fraction of the compared pixels shows what the segmented
+    frame did not see: pixels it called other (a person, furniture) that are now farther by more
+    than reuse_revealed_jump_m, or that now return no depth over a region (a mirror or a doorway
+    the person stood in front of). The reused layout has no label there (a person-shaped hole of
+    `other` in a wall). 0: off."""
+    reuse_merge: bool = True
+    """Merge a re-segmented frame of the same room into the reused layout (module docstring): the
+    net's answers are averaged over the frames that saw each static pixel, so one frame's mistakes
+    and the people in it do not decide the layout."""
+    reuse_merge_frames: int = 8
+    """The average weighs at most this many segmentations (then it is a moving average)."""
+    reuse_revealed_jump_m: float = 0.25
+    """A pixel of other is revealed when it got farther by more than this (an occluder left; noise
+    at an edge moves a few centimetres)."""
     reuse_max_frames: int = 300
     """Re-segment at least every this many frames (10 s at 30 fps)."""
     ceiling_crease: bool = True
@@ -252,6 +274,7 @@ class ReuseCheck:
     compared_fraction: float  # of the reference's layout pixels with depth
     farther_fraction: float  # of compared
     nearer_fraction: float  # of compared
+    revealed_fraction: float  # of all pixels: other in the reference, now farther or without depth
     changed: bool
 
 
@@ -274,7 +297,7 @@ def layout_changed(
     n_both = int(both.sum())
     if n_layout == 0:
         # Nothing to compare with (no layout seen): segment again.
-        return ReuseCheck(0, 0.0, 0.0, 0.0, True)
+        return ReuseCheck(0, 0.0, 0.0, 0.0, 0.0, True)
     z_m = reference[both] * 1e-3
     threshold_mm = (
         cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m * z_m * z_m
@@ -284,12 +307,30 @@ def layout_changed(
     farther = float((difference_mm > threshold_mm).sum()) / max(n_both, 1)
     nearer = float((difference_mm < -threshold_mm).sum()) / max(n_both, 1)
     compared_fraction = n_both / n_layout
+    revealed = revealed_fraction(reference_depth_mm, reference_layout_mask, depth_mm, cfg)
     changed = (
         compared_fraction < cfg.reuse_min_compared_fraction
         or farther > cfg.reuse_max_farther_fraction
         or nearer > cfg.reuse_max_nearer_fraction
+        or (cfg.reuse_max_revealed_fraction > 0 and revealed > cfg.reuse_max_revealed_fraction)
     )
-    return ReuseCheck(n_both, compared_fraction, farther, nearer, changed)
+    return ReuseCheck(n_both, compared_fraction, farther, nearer, revealed, changed)
+
+
+def revealed_fraction(
+    reference_depth_mm: npt.NDArray[np.uint16],
+    reference_layout_mask: npt.NDArray[np.bool_],
+    depth_mm: npt.NDArray[np.uint16],
+    cfg: LayoutConfig,
+) -> float:
+    """Fraction of the (h, w) subsampled pixels that the reference labelled other with depth and
+    that are now farther by more than reuse_revealed_jump_m, or without depth in a 3x3
+    neighbourhood of subsampled pixels (a region, not dropouts)."""
+    other = ~reference_layout_mask & (reference_depth_mm > 0)
+    jump_mm = int(cfg.reuse_revealed_jump_m * 1000)
+    farther = depth_mm.astype(np.int32) > reference_depth_mm.astype(np.int32) + jump_mm
+    no_return = cv2.erode((depth_mm == 0).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return float((other & (farther | no_return)).sum()) / max(depth_mm.size, 1)
 
 
 def nearer_limit_mm(reference_depth_mm: npt.NDArray[np.uint16], cfg: LayoutConfig) -> npt.NDArray[np.int32]:
@@ -324,12 +365,48 @@ def _occluders(limit_mm: npt.NDArray[np.int32], depth_mm: npt.NDArray[np.uint16]
 
 @dataclass(frozen=True, slots=True)
 class _Reference:
-    nearer_limit_mm: npt.NDArray[np.int32]  # (H, W) occluder limit of the segmented frame's depth
-    depth_mm: npt.NDArray[np.uint16]  # (h, w) subsampled
+    nearer_limit_mm: npt.NDArray[np.int32]  # (H, W) occluder limit of the background's depth
+    depth_mm: npt.NDArray[np.uint16]  # (h, w) the background's depth, subsampled
     layout_mask: npt.NDArray[np.bool_]  # (h, w) wall/floor/ceiling at the subsampled pixels
-    layout: npt.NDArray[np.float32]  # (3, H, W)
+    layout: npt.NDArray[np.float32]  # (3, H, W) heat maps averaged over `count` segmentations
     shape: tuple[int, int]
-    age: int  # frames since it was segmented
+    age: int  # frames since the last segmentation
+    background_mm: npt.NDArray[np.uint16]  # (H, W) the surface each pixel's heat was seen on
+    count: npt.NDArray[np.uint16]  # (H, W) segmentations averaged at each pixel
+
+
+def _reference(layout: npt.NDArray[np.float32], background_mm: npt.NDArray[np.uint16],
+               count: npt.NDArray[np.uint16], cfg: LayoutConfig) -> _Reference:
+    labels = labels_from_heatmaps(_subsample(layout, cfg.reuse_step_px))
+    return _Reference(nearer_limit_mm(background_mm, cfg), _subsample(background_mm, cfg.reuse_step_px).copy(),
+                      labels > 0, layout, background_mm.shape, 1, background_mm, count)
+
+
+def _scene_changed(check: ReuseCheck, cfg: LayoutConfig) -> bool:
+    """The camera or the room changed (not only a revealed surface or the age limit)."""
+    return (check.compared_fraction < cfg.reuse_min_compared_fraction
+            or check.farther_fraction > cfg.reuse_max_farther_fraction
+            or check.nearer_fraction > cfg.reuse_max_nearer_fraction)
+
+
+def _merged(reference: _Reference, heat: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
+            occluded: npt.NDArray[np.bool_], cfg: LayoutConfig) -> _Reference:
+    """A new segmentation of the same room merged into the reference, per pixel: `occluded` (nearer
+    than the background now: a person) keeps the reference; a background that lies farther now or
+    returns no depth (whoever stood there left) starts again from the new frame; the same surface
+    averages the heat maps over at most reuse_merge_frames segmentations."""
+    background = reference.background_mm
+    z_m = background.astype(np.float32) * np.float32(1e-3)
+    threshold_mm = np.float32(cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m) * z_m * z_m
+    farther_limit = background.astype(np.float32) + threshold_mm + np.float32(cfg.reuse_noise_floor_mm)
+    restart = (background > 0) & ((depth_mm == 0) | (depth_mm > farther_limit))  # HxW
+    same = ~restart & ~occluded  # HxW
+    count = np.where(restart, 1, np.where(same, np.minimum(reference.count + 1, cfg.reuse_merge_frames),
+                                          reference.count)).astype(np.uint16)
+    weight = np.where(same, 1.0 / count, 0.0).astype(np.float32)
+    weight[restart] = 1.0
+    layout = reference.layout + (heat - reference.layout) * weight  # 3xHxW
+    return _reference(layout.astype(np.float32, copy=False), np.where(restart, depth_mm, background), count, cfg)
 
 
 def _subsample(image: npt.NDArray, step: int) -> npt.NDArray:
@@ -355,15 +432,12 @@ def segment_layout(
                 timings_ms={**frame.timings_ms, "layout": (time.perf_counter() - start) * 1e3},
             )
             continue
-        depth_sub = _subsample(frame.depth_mm, cfg.reuse_step_px)
+        check = None
+        if cfg.reuse and reference is not None and reference.shape == frame.depth_mm.shape:
+            depth_sub = _subsample(frame.depth_mm, cfg.reuse_step_px)
+            check = layout_changed(reference.depth_mm, reference.layout_mask, depth_sub, cfg)
         reused = False
-        if (
-            cfg.reuse
-            and reference is not None
-            and reference.shape == frame.depth_mm.shape
-            and reference.age < cfg.reuse_max_frames
-            and not layout_changed(reference.depth_mm, reference.layout_mask, depth_sub, cfg).changed
-        ):
+        if reference is not None and check is not None and not check.changed and reference.age < cfg.reuse_max_frames:
             reference = replace(reference, age=reference.age + 1)
             # The room is the same, but whoever now stands in front of it is not layout.
             occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
@@ -372,11 +446,12 @@ def segment_layout(
         else:
             layout = model.predict(frame.depth_mm[None], frame.depth_intrinsics)[0]
             if cfg.reuse:
-                labels = labels_from_heatmaps(_subsample(layout, cfg.reuse_step_px))
-                reference = _Reference(
-                    nearer_limit_mm(frame.depth_mm, cfg), depth_sub.copy(), labels > 0, layout,
-                    frame.depth_mm.shape, 1,
-                )
+                if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(check, cfg):
+                    occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
+                    reference = _merged(reference, layout, frame.depth_mm, occluded, cfg)
+                    layout = reference.layout * ~occluded if occluded.any() else reference.layout
+                else:
+                    reference = _reference(layout, frame.depth_mm, np.ones(frame.depth_mm.shape, np.uint16), cfg)
         yield replace(
             frame,
             layout=layout,
