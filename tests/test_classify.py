@@ -23,6 +23,7 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
+from stages.classify.core import _kernel_point, _numpy_point
 from stages.classify.kernels import connects_in_front, mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
@@ -422,6 +423,36 @@ def test_a_thin_bar_in_front_is_passed_over_for_the_person_behind() -> None:
     assert off is not None and off[2] == pytest.approx(1.3, abs=0.05)
     alone = reference_point(bar, CFG)  # no wider mode behind it: the bar, not `unknown`
     assert alone is not None and alone[2] == pytest.approx(1.3, abs=0.05)
+    # the person behind spread over half a metre of depth (a reflection seen at an angle): each of
+    # their 5 cm bins holds a tenth of them, under 0.6 of the bar's one bin; behind the bar they are
+    # the strong mode of what is left
+    deep = np.column_stack([rng.uniform(-0.2, 0.25, 500), rng.uniform(-0.8, 0.8, 500), rng.uniform(3.5, 4.0, 500)])
+    point = reference_point(np.vstack([bar, deep]), CFG)
+    assert point is not None and 3.5 < point[2] < 4.0
+
+
+def test_the_kernel_and_numpy_pass_a_bar_alike_and_not_at_the_side_of_the_picture() -> None:
+    # depth camera = color camera: a box's pixels are its depth pixels. A mirror frame's bar (12 px,
+    # 4 cm at 1.3 m) in front of a reflection spread over 3.6-4.6 m (the image seen at an angle: each
+    # 5 cm bin holds under 0.6 of the bar's one): behind the bar, the reflection is the strong mode. At the picture's side
+    # (the box runs past the field of view) a thin strip may be all of a person: it stays.
+    k = Intrinsics.kinect2_depth()
+    registration = registration_for(k, k, Transform.identity())
+    depth = np.zeros((k.height, k.width), np.uint16)
+    rows = slice(100, 300)
+    for c0 in (200, 0):
+        depth[:] = 0
+        depth[rows, c0:c0 + 60] = np.linspace(3600, 4600, 60, dtype=np.uint16)[None, :]
+        depth[rows, c0 + 30:c0 + 42] = 1300
+        box = np.array([max(c0 - 0.5, 0.0), 99.5, c0 + 59.5, 299.5])
+        walls = WallSet.from_planes((), CFG)
+        fast, _ = _kernel_point(depth, box, None, walls, registration, CFG)
+        slow, _ = _numpy_point(depth, box, None, walls, registration, CFG)
+        np.testing.assert_allclose(fast, slow, atol=1e-5)
+        if c0:
+            assert 3.6 < fast[2] < 4.6
+        else:
+            assert fast[2] == pytest.approx(1.3, abs=0.01)
 
 
 def test_reference_point_degenerate_inputs() -> None:

@@ -55,7 +55,11 @@ class ClassifyConfig:
     strong mode is taken, or the thin one when no wider one follows. Seeds 101 / 202 / 505 / 606:
     reflections flagged +2.4 / +4.9 / +4.5 / +0.4 points, real people flagged unchanged (0.10-0.20
     gave within a point of it; requiring the width, with `unknown` when no mode has it, made 3 % more
-    detections `unknown`). 0: off."""
+    detections `unknown`). 0: off. After a thin mode, strength is judged among the points behind
+    it (a bar packs its points in one depth bin; a reflection seen at an angle spreads over many, each
+    under mode_fraction of the bar's), unless the box runs past the side of the depth image, where a
+    person's visible strip may be that thin (session 7, with the layout merge: seeds 101 / 202 / 505 /
+    606 flagged +1.0 / +4.0 / +0.3 / +0.4 points, real people flagged unchanged)."""
     mode_half_width_m: float = 0.3
     """Points within this depth of the chosen mode form the person (a body's depth extent)."""
     exclude_plane_pixels: bool = True

@@ -48,10 +48,15 @@ def sampled_min_points(cfg: ClassifyConfig, stride: int) -> int:
 
 
 def reference_point(
-    points_m: npt.NDArray[np.floating], cfg: ClassifyConfig, min_points: int | None = None
+    points_m: npt.NDArray[np.floating], cfg: ClassifyConfig, min_points: int | None = None,
+    cut_off: bool = False,
 ) -> npt.NDArray[np.float32] | None:
     """(N, 3) points of one box -> (3,) the median point of the nearest strong depth mode, or
-    None when there are too few finite points (fewer than min_points, default cfg.min_points)."""
+    None when there are too few finite points (fewer than min_points, default cfg.min_points).
+
+    A mode narrower than cfg.mode_min_width_m (a mirror frame's bar) gives way to the next mode
+    that is strong among the points behind it; `cut_off` (the box runs past the side of the depth
+    image, so a person's visible strip may be that thin): only to a mode strong among all points."""
     min_points = cfg.min_points if min_points is None else min_points
     points_m = np.asarray(points_m, np.float32)
     finite = np.isfinite(points_m).all(axis=1) & (points_m[:, 2] > 0) if len(points_m) else None
@@ -68,10 +73,14 @@ def reference_point(
     left = np.concatenate([[-1.0], smooth[:-1]])
     right = np.concatenate([smooth[1:], [-1.0]])
     peaks = np.nonzero((smooth >= left) & (smooth > right))[0]
-    strong = peaks[smooth[peaks] >= cfg.mode_fraction * smooth.max()]
+    centres_m = z_min + (np.arange(len(smooth)) + 0.5) * cfg.bin_m  # B
+    top = float(smooth.max())
     nearest = None
-    for peak in strong:  # nearest first
-        mode_z = z_min + (peak + 0.5) * cfg.bin_m
+    beyond_m = -np.inf  # after a thin bar: only modes past its members, strong among what lies there
+    for peak in peaks:  # nearest first
+        mode_z = float(centres_m[peak])
+        if mode_z <= beyond_m or smooth[peak] < cfg.mode_fraction * top:
+            continue
         member = np.abs(z - mode_z) <= cfg.mode_half_width_m
         if member.sum() < min_points:
             continue
@@ -80,6 +89,10 @@ def reference_point(
             return point
         if nearest is None:
             nearest = point  # a thin bar: kept unless a wider mode follows
+            beyond_m = mode_z + cfg.mode_half_width_m
+            if not cut_off:
+                rest = smooth[centres_m > beyond_m]
+                top = float(rest.max()) if rest.size else np.inf
     return nearest
 
 
@@ -489,9 +502,15 @@ def _kernel_point(
         r0, r1, c0, c1, stride, float(box[0]), float(box[1]), float(box[2]), float(box[3]),
         DEPTH_RANGE_M[0], DEPTH_RANGE_M[1],
         cfg.bin_m, cfg.mode_fraction, cfg.mode_half_width_m, sampled_min_points(cfg, stride), cfg.mode_min_width_m,
-        *_claim_args(claimed, cfg),
+        _cut_off(window, depth_mm.shape), *_claim_args(claimed, cfg),
     )
     return point, int(n) * stride * stride
+
+
+def _cut_off(window: tuple[int, int, int, int], shape: tuple[int, ...]) -> bool:
+    """The box's depth window reaches the left or right side of the depth image (the box runs past
+    the depth camera's field of view: what it shows of a person may be a strip)."""
+    return window[2] <= 0 or window[3] >= shape[1]
 
 
 def _claim_args(claimed: tuple[npt.NDArray[np.float64], float] | None, cfg: ClassifyConfig) -> tuple[float, ...]:
@@ -558,7 +577,8 @@ def _numpy_point(
     if cfg.exclude_plane_pixels and cfg.plane_band_m > 0 and len(walls.all_offsets_m):
         distance = np.abs(box_points @ walls.all_normals.T + walls.all_offsets_m)  # MxP
         box_points = box_points[~(distance < cfg.plane_band_m).any(axis=1)]
-    point = reference_point(box_points, cfg, sampled_min_points(cfg, stride))
+    point = reference_point(box_points, cfg, sampled_min_points(cfg, stride),
+                            window is not None and _cut_off(window, depth_mm.shape))
     return (np.full(3, np.nan) if point is None else point.astype(np.float64)), len(box_points) * stride * stride
 
 

@@ -17,7 +17,7 @@ from numba import njit
 def box_reference_point(
     depth_mm, excluded, band_normals, band_offsets, band_m, pixel_constants, b_u, b_v, b_w,
     r0, r1, c0, c1, stride, x0, y0, x1, y1, z_lo, z_hi,
-    bin_m, mode_fraction, half_width_m, min_points, min_width_m,
+    bin_m, mode_fraction, half_width_m, min_points, min_width_m, cut_off,
     ex_x0, ex_y0, ex_x1, ex_y1, ex_z_lo, ex_z_hi,
 ):  # -> (point (3,) float64, nan if too few points; number of box points)
     # pixels inside the color box ex_* with depth in [ex_z_lo, ex_z_hi] are another detection's
@@ -73,12 +73,13 @@ def box_reference_point(
         smooth[b] = 0.25 * counts[b] + 0.5 * counts[b + 1] + 0.25 * counts[b + 2]
         top = max(top, smooth[b])
     fallback = False
+    beyond_m = -np.inf  # after a thin bar: only modes past its members, strong among what lies there
     for b in range(bins):
         left = smooth[b - 1] if b > 0 else -1.0
         right = smooth[b + 1] if b + 1 < bins else -1.0
-        if not (smooth[b] >= left and smooth[b] > right and smooth[b] >= mode_fraction * top):
-            continue
         mode_z = z_min + (b + 0.5) * bin_m
+        if not (smooth[b] >= left and smooth[b] > right and smooth[b] >= mode_fraction * top and mode_z > beyond_m):
+            continue
         m = 0
         for i in range(n):
             if abs(zs[i] - mode_z) <= half_width_m:
@@ -100,6 +101,12 @@ def box_reference_point(
         if not thin:
             return point, n
         fallback = True  # the nearest mode, kept unless a wider one follows
+        beyond_m = mode_z + half_width_m
+        if not cut_off:  # strong among what lies behind the bar (cut off: among all points)
+            top = np.inf
+            for later in range(bins):
+                if z_min + (later + 0.5) * bin_m > beyond_m:
+                    top = smooth[later] if top == np.inf else max(top, smooth[later])
     return point, n
 
 
