@@ -112,3 +112,50 @@ def test_pooling_is_the_block_mean_of_the_valid_pixels(dtype):
     np.testing.assert_allclose(valid, expected_valid, rtol=0, atol=1e-7)
     np.testing.assert_allclose(z_m, expected_z, rtol=1e-6, atol=0)
     assert z_m.dtype == np.float32 and valid.dtype == np.float32
+
+
+PLANE_OFFSET = 6  # feature set v2's 7th channel
+
+
+def test_feature_sets_name_their_channels():
+    from stages.layout.features import FEATURE_SETS, feature_channels
+
+    assert feature_channels("v1") == FEATURE_CHANNELS and len(FEATURE_CHANNELS) == 6
+    assert feature_channels("v2") == FEATURE_CHANNELS + ("plane_offset",)
+    assert set(FEATURE_SETS) == {"v1", "v2"}
+    with pytest.raises(ValueError, match="unknown layout feature set"):
+        feature_channels("v3")
+
+
+def test_v2_is_v1_plus_the_plane_offset_in_metres():
+    from stages.layout.features import PLANE_OFFSET_SCALE_M
+
+    # A tilted plane 1.7 m from the camera's centre: every cell with a normal gives 1.7 m, whatever
+    # its depth, and the first six channels are v1's, bit for bit.
+    normal = np.array([0.2, -0.9, -0.3]) / np.linalg.norm([0.2, -0.9, -0.3])
+    depth = plane_depth_mm(normal, 1.7)
+    depth[depth > 5000] = 0  # the grazing far part: no depth (no normals beside it)
+    v1 = depth_features(depth, K)
+    v2 = depth_features(depth, K, feature_set="v2")
+    assert v2.shape == (7, 106, 128) and v2.dtype == np.float32
+    assert np.array_equal(v1, v2[:6])
+    has_normal = v2[NZ] != 0
+    assert has_normal.mean() > 0.3
+    offset_m = v2[PLANE_OFFSET][has_normal] * PLANE_OFFSET_SCALE_M
+    # (cells at the cut-off's edge pool part of a cell: their point is off the cell's ray)
+    assert np.mean(np.abs(offset_m - 1.7) < 0.02) > 0.95 and abs(np.median(offset_m) - 1.7) < 0.005
+    assert np.all(v2[PLANE_OFFSET][~has_normal] == 0)  # no normal, no offset
+    # The offset is metric: 1.5x the depth, 1.5x the offset (v1 stays the same).
+    far = depth_features((depth.astype(np.float64) * 1.5).round().astype(np.uint16), K, feature_set="v2")
+    both = has_normal & (far[NZ] != 0)
+    far_m = far[PLANE_OFFSET][both] * PLANE_OFFSET_SCALE_M
+    assert np.mean(np.abs(far_m - 2.55) < 0.03) > 0.95 and abs(np.median(far_m) - 2.55) < 0.01
+
+
+def test_v2_plane_offset_is_clipped_and_empty_without_depth():
+    from stages.layout.features import PLANE_OFFSET_CLIP
+
+    wall = depth_features(np.full((424, 512), 9000, np.uint16), K, feature_set="v2")  # 9 m frontal wall
+    assert wall[PLANE_OFFSET, 5:-5, 5:-5].min() == PLANE_OFFSET_CLIP
+    empty = depth_features(np.zeros((424, 512), np.uint16), K, feature_set="v2")
+    assert np.all(empty[PLANE_OFFSET] == 0) and np.all(empty[:5] == 0)

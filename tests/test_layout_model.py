@@ -128,3 +128,22 @@ def test_the_fixed_feature_net_is_fixed():
     for wa, wb in zip(a.parameters(), b.parameters()):
         assert torch.equal(wa, wb) and not wa.requires_grad
     assert not torch.equal(next(FixedFeatureNet(seed=1).parameters()), next(a.parameters()))
+
+
+def test_a_v2_net_takes_seven_channels_and_keeps_its_feature_set(tmp_path):
+    cfg = NetConfig.for_features("v2", architecture="two_stage", widths=SMALL)
+    assert cfg.features == "v2" and cfg.in_channels == 7
+    net = build_net(cfg)
+    assert net.floor_ceiling.encoders[0][0][0].in_channels == 7
+    assert net.wall.encoders[0][0][0].in_channels == 9  # + stage one's floor and ceiling
+    assert net(torch.zeros(1, 7, 32, 32)).shape == (1, 3, 32, 32)
+    assert NetConfig.from_dict(cfg.to_dict()) == cfg
+    assert NetConfig.from_dict({k: v for k, v in NetConfig("single", 6, SMALL).to_dict().items()
+                                if k != "features"}).features == "v1"
+    with pytest.raises(ValueError, match="has 7 channels"):
+        NetConfig("two_stage", 6, SMALL, features="v2")
+    save_weights(tmp_path / "v2.pt", net, cfg, {"steps": 0})
+    model = LayoutModel.load(tmp_path / "v2.pt")
+    assert model.net_config.features == "v2"
+    heat = model.predict(np.full((1, 424, 512), 2000, np.uint16))
+    assert heat.shape == (1, 3, 424, 512) and np.all(np.isfinite(heat))

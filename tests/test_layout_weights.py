@@ -42,3 +42,25 @@ def test_shipped_two_stage_segments_unseen_rooms():
             floors.append(iou(predicted, truth, 2, valid))
     assert np.mean(walls) > 0.75, walls
     assert floors and np.mean(floors) > 0.75, floors
+
+
+def test_weights_without_a_feature_set_load_as_v1_with_the_same_outputs(tmp_path):
+    from stages.layout.model import NetConfig, build_net
+    from stages.layout.stage import save_weights
+
+    blob = torch.load(DEFAULT_WEIGHTS, weights_only=True)
+    assert "features" not in blob["config"]  # written before the field existed
+    shipped = LayoutModel.load()
+    assert shipped.net_config.features == "v1" and shipped.net_config.in_channels == 6
+    assert shipped.net.floor_ceiling.encoders[0][0][0].in_channels == 6
+    # The same weights saved with the field spelled out give the same heat maps, bit for bit.
+    explicit = tmp_path / "v1.pt"
+    net = build_net(NetConfig.from_dict(blob["config"]))
+    net.load_state_dict(blob["state_dict"])
+    save_weights(explicit, net, NetConfig.for_features("v1", architecture="two_stage",
+                                                       widths=tuple(blob["config"]["widths"])), blob["info"])
+    assert torch.load(explicit, weights_only=True)["config"]["features"] == "v1"
+    depth, _, _, scene, _ = training_scene(np.random.default_rng([12345, 0]))
+    a = LayoutModel.load().predict(depth[None], scene.calib.depth)
+    b = LayoutModel.load(explicit).predict(depth[None], scene.calib.depth)
+    assert np.array_equal(a, b)

@@ -70,7 +70,7 @@ def main() -> int:
     depths = np.stack([render(random_room(rng), intrinsics, rng)[0] for _ in range(8)])
     print(f"load average: {' '.join(f'{v:.1f}' for v in __import__('os').getloadavg())}  "
           f"weights: {args.weights or 'shipped'}  architecture: {model.net_config.architecture}  "
-          f"widths: {model.net_config.widths}  threads: {torch.get_num_threads()}  device: {args.device}")
+          f"widths: {model.net_config.widths}  features: {model.net_config.features}  threads: {torch.get_num_threads()}  device: {args.device}")
     for _ in range(10):  # warm up
         model.predict(depths[:1], intrinsics)
     count = args.frames
@@ -79,7 +79,8 @@ def main() -> int:
            [t / args.batch for t in CPU_MS[-1]])
     report("predict at working resolution (no upsampling)",
            timed(lambda: model.predict_working(depths[:1], intrinsics), count), CPU_MS[-1])
-    features = torch.from_numpy(batch_features(depths[:1], intrinsics)).to(model.device)
+    feature_set = model.net_config.features
+    features = torch.from_numpy(batch_features(depths[:1], intrinsics, feature_set=feature_set)).to(model.device)
     if model.device.type == "cpu":
         features = features.contiguous(memory_format=torch.channels_last)
 
@@ -95,7 +96,7 @@ def main() -> int:
 
     report("net alone (both stages, frozen as in predict)", timed(net_only, count), CPU_MS[-1])
     report("net alone (both stages, eager)", timed(net_eager, count), CPU_MS[-1])
-    report("features alone", timed(lambda: batch_features(depths[:1], intrinsics), count), CPU_MS[-1])
+    report("features alone", timed(lambda: batch_features(depths[:1], intrinsics, feature_set=feature_set), count), CPU_MS[-1])
     heatmaps = model.predict(depths[:1], intrinsics)[0]  # refined once: the repeats find nothing to move
     report("ceiling crease alone (the same work)", timed(lambda: refine_ceiling_crease(heatmaps, depths[0]), count),
            CPU_MS[-1])

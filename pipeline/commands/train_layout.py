@@ -38,6 +38,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--boxroom-seed", type=int, default=1, help="seed of the box rooms (default %(default)s)")
     p.add_argument("--out", type=Path, required=True, metavar="W.pt", help="weights to write")
     p.add_argument("--arch", choices=["two_stage", "single"], default=_DEFAULTS.architecture)
+    p.add_argument("--features", choices=["v1", "v2"], default=_DEFAULTS.features,
+                   help="input feature set: v1, the 6 scale-free channels; v2, those plus the metric "
+                        "plane offset |n.X| (default %(default)s)")
     p.add_argument("--widths", default=",".join(map(str, _DEFAULTS.widths)), metavar="W0,W1,...",
                    help="U-Net channels per level (default %(default)s)")
     p.add_argument("--steps", type=int, default=_DEFAULTS.steps, help="default %(default)s")
@@ -90,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         out=str(args.out),
         architecture=args.arch,
         widths=widths,
+        features=args.features,
         steps=args.steps,
         batch_size=args.batch_size,
         learning_rate=args.lr,

@@ -14,6 +14,15 @@ area average over the valid pixels only, so holes do not drag depth toward zero.
   and walls differ most in this.
 - `ray_y`: (v - cy) / fy of the cell: where the cell looks, up or down, so that a tilted camera's
   normals can be read against the viewing direction.
+
+Those six are feature set "v1" (scale-free: nothing in them is in metres). Feature set "v2" adds one
+metric channel (FEATURE_SETS):
+
+- `plane_offset`: |n . X| / PLANE_OFFSET_SCALE_M, clipped to PLANE_OFFSET_CLIP: the distance in metres
+  from the camera's centre to the cell's tangent plane (n the unit normal above, X the cell's
+  back-projected point), scaled to about unit range; 0 where there is no normal. It does not depend on
+  the camera's orientation: every floor cell gives the camera's height, every ceiling cell the
+  ceiling's height above the camera, a table top the camera's height less the table's.
 """
 
 from __future__ import annotations
@@ -35,11 +44,29 @@ FEATURE_CHANNELS: tuple[str, ...] = (
     "normal_z",
     "ray_y",
 )
+"""The channels of feature set "v1" (what every weights file without a feature set was trained on)."""
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    "v1": FEATURE_CHANNELS,
+    "v2": FEATURE_CHANNELS + ("plane_offset",),
+}
+"""Feature set name -> its channels, in order."""
+PLANE_OFFSET_SCALE_M = 2.0
+"""v2's plane offset is given in units of this many metres (floors of 1.4-2.2 m cameras: ~1)."""
+PLANE_OFFSET_CLIP = 2.0
+"""... clipped to this (4 m: far walls all look alike)."""
 LOG_DEPTH_CLIP = 1.5
 MAX_VALID_DEPTH_MM = 12000
 """Readings beyond this (e.g. 65535 saturation markers) are treated as missing."""
 MIN_CELL_VALID_FRACTION = 0.25
 """A working-resolution cell needs this fraction of valid pixels to carry depth."""
+
+
+def feature_channels(feature_set: str) -> tuple[str, ...]:
+    """The channel names of a feature set ("v1" or "v2"); a ValueError for anything else."""
+    try:
+        return FEATURE_SETS[feature_set]
+    except KeyError:
+        raise ValueError(f"unknown layout feature set {feature_set!r} ({' or '.join(FEATURE_SETS)})") from None
 
 
 def working_shape(height: int, width: int, downsample: int) -> tuple[int, int]:
@@ -120,11 +147,12 @@ def depth_features(
     depth_mm: npt.NDArray[np.integer] | npt.NDArray[np.floating],
     intrinsics: Intrinsics,
     downsample: int = 4,
+    feature_set: str = "v1",
 ) -> npt.NDArray[np.float32]:
-    """(H, W) depth in mm (0 = no return) -> (6, h, w) float32 features, FEATURE_CHANNELS order,
-    h, w = ceil(H / downsample), ceil(W / downsample)."""
+    """(H, W) depth in mm (0 = no return) -> (C, h, w) float32 features in FEATURE_SETS[feature_set]
+    order (C = 6 for v1, 7 for v2), h, w = ceil(H / downsample), ceil(W / downsample)."""
     z_cell, valid_fraction = pool_depth(depth_mm, intrinsics, downsample)
-    return pooled_features(z_cell, valid_fraction, intrinsics, downsample)
+    return pooled_features(z_cell, valid_fraction, intrinsics, downsample, feature_set)
 
 
 def pooled_features(
@@ -132,11 +160,12 @@ def pooled_features(
     valid_fraction: npt.NDArray[np.float32],
     intrinsics: Intrinsics,
     downsample: int = 4,
+    feature_set: str = "v1",
 ) -> npt.NDArray[np.float32]:
-    """(h, w) cell depth m (0 = none) and valid fraction -> (6, h, w) features."""
+    """(h, w) cell depth m (0 = none) and valid fraction -> (C, h, w) features of `feature_set`."""
     h, w = z_cell.shape
     cell_valid = z_cell > 0  # hxw
-    features = np.zeros((6, h, w), np.float32)
+    features = np.zeros((len(feature_channels(feature_set)), h, w), np.float32)
     if not cell_valid.any():
         features[5] = cell_rays_planar(intrinsics, downsample)[1]
         return features
@@ -146,16 +175,22 @@ def pooled_features(
     sample = log_z[::2, ::2][cell_valid[::2, ::2]]
     median = np.median(sample if sample.size else log_z[cell_valid])
     rays = cell_rays_planar(intrinsics, downsample)  # 3xhxw
-    _cell_features(z_cell, log_z, valid_fraction, rays, np.float32(median), np.float32(LOG_DEPTH_CLIP), features)
+    _cell_features(
+        z_cell, log_z, valid_fraction, rays, np.float32(median), np.float32(LOG_DEPTH_CLIP),
+        np.float32(1.0 / PLANE_OFFSET_SCALE_M), np.float32(PLANE_OFFSET_CLIP), features,
+    )
     return features
 
 
 @njit(cache=True, nogil=True)
-def _cell_features(z_cell, log_z, valid_fraction, rays, median, clip, features):  # fills features (6, h, w)
-    """Per cell: the clipped relative log depth, the valid fraction, the unit normal toward the camera
-    from central differences of the back-projected neighbours (d_v x d_u; 0 on the border and where a
-    neighbour has no depth) and the ray's y. float32 throughout, like the inputs."""
+def _cell_features(z_cell, log_z, valid_fraction, rays, median, clip, offset_gain, offset_clip, features):
+    """Fills features (6 or 7, h, w). Per cell: the clipped relative log depth, the valid fraction,
+    the unit normal toward the camera from central differences of the back-projected neighbours
+    (d_v x d_u; 0 on the border and where a neighbour has no depth) and the ray's y; with a 7th
+    channel, the plane offset |n . X| * offset_gain clipped to offset_clip (0 without a normal).
+    float32 throughout, like the inputs."""
     h, w = z_cell.shape
+    metric = features.shape[0] > 6
     zero = np.float32(0.0)
     for i in range(h):
         for j in range(w):
@@ -186,12 +221,16 @@ def _cell_features(z_cell, log_z, valid_fraction, rays, median, clip, features):
             features[2, i, j] = n0 * scale
             features[3, i, j] = n1 * scale
             features[4, i, j] = n2 * scale
+            if metric:
+                # toward = n_raw . X with n_raw pointing either way: |toward| / |n_raw| = |n . X|.
+                features[6, i, j] = min(abs(toward) / length * offset_gain, offset_clip)
 
 
 def batch_features(
     depth_mm: npt.NDArray[np.integer] | npt.NDArray[np.floating],
     intrinsics: Intrinsics,
     downsample: int = 4,
+    feature_set: str = "v1",
 ) -> npt.NDArray[np.float32]:
-    """(B, H, W) depth mm -> (B, 6, h, w) features."""
-    return np.stack([depth_features(d, intrinsics, downsample) for d in depth_mm])
+    """(B, H, W) depth mm -> (B, C, h, w) features of `feature_set`."""
+    return np.stack([depth_features(d, intrinsics, downsample, feature_set) for d in depth_mm])

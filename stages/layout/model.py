@@ -20,6 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from stages.layout.features import feature_channels
+
 Architecture = Literal["two_stage", "single"]
 
 
@@ -35,6 +37,21 @@ class NetConfig:
     """Channels per U-Net level, finest first; each level after the first halves the size."""
     downsample: int = 4
     """Working resolution = depth resolution / downsample (area pooling of valid depth)."""
+    features: str = "v1"
+    """The feature set (features.FEATURE_SETS): v1, the 6 scale-free channels; v2, those plus the
+    metric plane offset. Weights files written before this field existed are v1."""
+
+    def __post_init__(self) -> None:
+        expected = len(feature_channels(self.features))
+        if self.in_channels != expected:
+            raise ValueError(
+                f"feature set {self.features!r} has {expected} channels, the net config says {self.in_channels}"
+            )
+
+    @staticmethod
+    def for_features(features: str = "v1", **values: object) -> NetConfig:
+        """A config whose in_channels match the feature set."""
+        return NetConfig(in_channels=len(feature_channels(features)), features=features, **values)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, object]:
         values = asdict(self)
@@ -48,6 +65,7 @@ class NetConfig:
             in_channels=int(values["in_channels"]),  # type: ignore[arg-type]
             widths=tuple(int(w) for w in values["widths"]),  # type: ignore[union-attr]
             downsample=int(values["downsample"]),  # type: ignore[arg-type]
+            features=str(values.get("features", "v1")),
         )
 
 

@@ -168,7 +168,7 @@ class LayoutModel:
         model's device."""
         intrinsics = intrinsics or Intrinsics.kinect2_depth()
         features = torch.from_numpy(
-            batch_features(depth_mm, intrinsics, self.net_config.downsample)
+            batch_features(depth_mm, intrinsics, self.net_config.downsample, self.net_config.features)
         ).to(self.device)
         if self.device.type == "cpu":
             features = features.contiguous(memory_format=torch.channels_last)

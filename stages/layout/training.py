@@ -74,6 +74,8 @@ class TrainConfig:
     """two_stage or single (the ablation)."""
     widths: tuple[int, ...] = (8, 16, 24, 32, 48)
     """U-Net channels per level."""
+    features: str = "v1"
+    """Input feature set (features.FEATURE_SETS): v1 (6 scale-free channels) or v2 (+ plane offset)."""
     steps: int = 2000
     """Optimiser steps."""
     batch_size: int = 8
@@ -244,7 +246,9 @@ def train_layout(cfg: TrainConfig, progress: bool = True) -> dict[str, object]:
     log_path = Path(cfg.log) if cfg.log else out.with_suffix(".log.jsonl")
     curve_path = Path(cfg.curve) if cfg.curve else out.with_suffix(".curve.png")
     paths = shard_paths(cfg.shards)
-    net_config = NetConfig(architecture=cfg.architecture, widths=tuple(cfg.widths))  # type: ignore[arg-type]
+    net_config = NetConfig.for_features(
+        cfg.features, architecture=cfg.architecture, widths=tuple(cfg.widths)
+    )
     downsample = net_config.downsample
     samples: list[Sample] = []
     for path in paths:
@@ -279,7 +283,9 @@ def train_layout(cfg: TrainConfig, progress: bool = True) -> dict[str, object]:
             sample = samples[index]
             if augmented:
                 sample = augment(sample, rng, cfg.augment, cells)
-            features.append(pooled_features(sample.z_m, sample.valid, intrinsics, downsample))
+            # The features of the augmented cells: v2's plane offset follows the tilt (unchanged:
+            # it does not depend on the orientation), the range scaling (scaled with it) and the noise.
+            features.append(pooled_features(sample.z_m, sample.valid, intrinsics, downsample, net_config.features))
             targets.append(sample.targets)
         return torch.from_numpy(np.stack(features)), torch.from_numpy(np.stack(targets))
 
@@ -353,6 +359,7 @@ def train_layout(cfg: TrainConfig, progress: bool = True) -> dict[str, object]:
         log.write(json.dumps(summary) + "\n")
     info = {
         "architecture": cfg.architecture,
+        "features": cfg.features,
         "seed": cfg.seed,
         "steps": step,
         "topology_weight": cfg.topology_weight,
