@@ -11,10 +11,11 @@ from stages.layout.stage import DEFAULT_WEIGHTS, LayoutModel
 
 ABLATION = DEFAULT_WEIGHTS.with_name("layout_single.pt")
 NO_TOPOLOGY = DEFAULT_WEIGHTS.with_name("layout_two_stage_notopo.pt")
+V1 = DEFAULT_WEIGHTS.with_name("layout_two_stage_v1.pt")  # session 6's shipped net: the scale-free inputs
 
 
 def test_shipped_weights_are_small_and_plain():
-    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY):
+    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY, V1):
         assert path.stat().st_size <= 5 * 1024 * 1024
         blob = torch.load(path, weights_only=True)  # plain values and tensors only
         assert blob["format"] == "mirage-layout-v1"
@@ -30,6 +31,7 @@ def iou(predicted: np.ndarray, truth: np.ndarray, label: int, where: np.ndarray)
 def test_shipped_two_stage_segments_unseen_rooms():
     model = LayoutModel.load()
     assert model.net_config.architecture == "two_stage"
+    assert model.net_config.features == "v2" and model.net_config.in_channels == 7
     walls, floors = [], []
     for k in range(3):
         # seed 12345 is not the training shards' (7): rooms the net has not seen
@@ -48,11 +50,11 @@ def test_weights_without_a_feature_set_load_as_v1_with_the_same_outputs(tmp_path
     from stages.layout.model import NetConfig, build_net
     from stages.layout.stage import save_weights
 
-    blob = torch.load(DEFAULT_WEIGHTS, weights_only=True)
+    blob = torch.load(V1, weights_only=True)
     assert "features" not in blob["config"]  # written before the field existed
-    shipped = LayoutModel.load()
-    assert shipped.net_config.features == "v1" and shipped.net_config.in_channels == 6
-    assert shipped.net.floor_ceiling.encoders[0][0][0].in_channels == 6
+    old = LayoutModel.load(V1)
+    assert old.net_config.features == "v1" and old.net_config.in_channels == 6
+    assert old.net.floor_ceiling.encoders[0][0][0].in_channels == 6
     # The same weights saved with the field spelled out give the same heat maps, bit for bit.
     explicit = tmp_path / "v1.pt"
     net = build_net(NetConfig.from_dict(blob["config"]))
@@ -61,6 +63,6 @@ def test_weights_without_a_feature_set_load_as_v1_with_the_same_outputs(tmp_path
                                                        widths=tuple(blob["config"]["widths"])), blob["info"])
     assert torch.load(explicit, weights_only=True)["config"]["features"] == "v1"
     depth, _, _, scene, _ = training_scene(np.random.default_rng([12345, 0]))
-    a = LayoutModel.load().predict(depth[None], scene.calib.depth)
+    a = LayoutModel.load(V1).predict(depth[None], scene.calib.depth)
     b = LayoutModel.load(explicit).predict(depth[None], scene.calib.depth)
     assert np.array_equal(a, b)

@@ -74,8 +74,9 @@ class TrainConfig:
     """two_stage or single (the ablation)."""
     widths: tuple[int, ...] = (8, 16, 24, 32, 48)
     """U-Net channels per level."""
-    features: str = "v1"
-    """Input feature set (features.FEATURE_SETS): v1 (6 scale-free channels) or v2 (+ plane offset)."""
+    features: str = "v2"
+    """Input feature set (features.FEATURE_SETS): v2 (the shipped net: the 6 scale-free channels and the
+    metric plane offset) or v1 (the 6 alone)."""
     steps: int = 2000
     """Optimiser steps."""
     batch_size: int = 8
