@@ -121,7 +121,8 @@ def test_where_a_person_stood_is_segmented_again_and_merged():
     assert behind_them.sum() > 4000
     # clear of the model's 3 m edge (where noise flips it) and of pixels without depth (other to it)
     seen = (depths[2] > 3200) & np.all([(d > 3200) | ((d > 0) & (d < 2800)) for d in depths[:2]], axis=0)
-    assert np.all(out[2].layout[0][seen] == 1.0)  # the wall behind both places too
+    wall = out[2].layout[0][seen]  # the wall behind both places too; the outline of a place left,
+    assert np.mean(wall == 1.0) > 0.99 and wall.min() >= 0.5  # where no 5x5 region changed, is averaged
     standing_now = (depths[1] > 0) & (depths[1] < 2800) & (depths[2] > 3200)
     assert standing_now.sum() > 2000 and np.all(out[1].layout[:, standing_now] == 0)  # not wall: a person
     unmerged = list(segment_layout(frames, FarIsWallModel(), LayoutConfig(reuse_merge=False)))  # type: ignore[arg-type]

@@ -263,3 +263,25 @@ def test_clutter_planes_are_the_upright_mirror_sized_surfaces_among_the_other_pi
     without = next(fit_planes_stage(iter([frame]), PlanesConfig(fit_clutter=False))).planes
     assert not [p for p in without if p.label == "clutter"]
     assert len(without) == len(planes) - 1
+
+
+def test_a_tilted_wall_is_dropped_when_the_floor_says_where_up_is():
+    from recordings.frame import Plane
+    from stages.planes import _upright_walls
+
+    def plane(label: str, normal: np.ndarray) -> Plane:
+        return Plane(label, normal / np.linalg.norm(normal), 2.0, np.zeros(3), 1000, 0.01, np.zeros((2, 2), bool),
+                     np.zeros((4, 3)))
+
+    pitch, tilt = np.deg2rad(20), np.deg2rad(27)  # a camera looking 20 deg down; a sliver 27 deg off upright
+    up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])  # the floor's normal, toward the camera
+    facing = np.array([0.0, np.sin(pitch), -np.cos(pitch)])  # an upright wall's, toward the camera
+    floor, upright = plane("floor", up), plane("wall", facing)
+    tilted = plane("wall", np.cos(tilt) * facing + np.sin(tilt) * up)
+
+    def ids(planes: list[Plane]) -> list[int]:
+        return [id(p) for p in planes]
+
+    assert ids(_upright_walls([upright, tilted, floor], PlanesConfig())) == ids([upright, floor])
+    assert ids(_upright_walls([upright, tilted], PlanesConfig())) == ids([upright, tilted])  # no floor: up unknown
+    assert ids(_upright_walls([upright, tilted, floor], PlanesConfig(wall_max_tilt_deg=30))) == ids([upright, tilted, floor])

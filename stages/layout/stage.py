@@ -382,6 +382,12 @@ def _reference(layout: npt.NDArray[np.float32], background_mm: npt.NDArray[np.ui
                       labels > 0, layout, background_mm.shape, 1, background_mm, count)
 
 
+def _regions(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """The mask less what is not part of a 5x5 region (dropouts, flying pixels, noise at far range):
+    a merge decided pixel by pixel mixes two segmentations into speckle."""
+    return cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8)).view(bool)
+
+
 def _scene_changed(check: ReuseCheck, cfg: LayoutConfig) -> bool:
     """The camera or the room changed (not only a revealed surface or the age limit)."""
     return (check.compared_fraction < cfg.reuse_min_compared_fraction
@@ -390,17 +396,22 @@ def _scene_changed(check: ReuseCheck, cfg: LayoutConfig) -> bool:
 
 
 def _merged(reference: _Reference, heat: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
-            occluded: npt.NDArray[np.bool_], cfg: LayoutConfig) -> _Reference:
-    """A new segmentation of the same room merged into the reference, per pixel: `occluded` (nearer
-    than the background now: a person) keeps the reference; a background that lies farther now or
-    returns no depth (whoever stood there left) starts again from the new frame; the same surface
-    averages the heat maps over at most reuse_merge_frames segmentations."""
+            cfg: LayoutConfig) -> _Reference:
+    """A new segmentation of the same room merged into the reference, per pixel: nearer than the
+    background now and not layout in the new segmentation (a person in front) keeps the reference; a
+    background that lies farther now or returns no depth (whoever stood there left), or a nearer
+    surface that the new segmentation calls layout (the view moved), starts again from the new frame;
+    the same surface averages the heat maps over at most reuse_merge_frames segmentations. Occluded
+    and restarted pixels count in regions only (`_regions`)."""
     background = reference.background_mm
+    nearer = _occluders(reference.nearer_limit_mm, depth_mm)  # HxW
+    layout_now = labels_from_heatmaps(heat) > 0  # HxW
+    occluded = nearer & ~layout_now
     z_m = background.astype(np.float32) * np.float32(1e-3)
     threshold_mm = np.float32(cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m) * z_m * z_m
     farther_limit = background.astype(np.float32) + threshold_mm + np.float32(cfg.reuse_noise_floor_mm)
-    restart = (background > 0) & ((depth_mm == 0) | (depth_mm > farther_limit))  # HxW
-    same = ~restart & ~occluded  # HxW
+    restart = _regions(((background > 0) & ((depth_mm == 0) | (depth_mm > farther_limit))) | (nearer & layout_now))
+    same = ~restart & ~_regions(occluded)  # HxW
     count = np.where(restart, 1, np.where(same, np.minimum(reference.count + 1, cfg.reuse_merge_frames),
                                           reference.count)).astype(np.uint16)
     weight = np.where(same, 1.0 / count, 0.0).astype(np.float32)
@@ -447,8 +458,8 @@ def segment_layout(
             layout = model.predict(frame.depth_mm[None], frame.depth_intrinsics)[0]
             if cfg.reuse:
                 if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(check, cfg):
+                    reference = _merged(reference, layout, frame.depth_mm, cfg)
                     occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
-                    reference = _merged(reference, layout, frame.depth_mm, occluded, cfg)
                     layout = reference.layout * ~occluded if occluded.any() else reference.layout
                 else:
                     reference = _reference(layout, frame.depth_mm, np.ones(frame.depth_mm.shape, np.uint16), cfg)

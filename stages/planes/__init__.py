@@ -90,6 +90,12 @@ class PlanesConfig:
     clutter_max_tilt_deg: float = 20.0
     """See fit_clutter."""
 
+    wall_max_tilt_deg: float = 20.0
+    """Stage only: a wall plane whose normal is more than this from horizontal (up from the floor or
+    ceiling found in the same frame; without either, every wall stays) is dropped: walls are upright,
+    and a "wall" fitted to a sliver where the wall meets the ceiling, tilted 27 deg, would otherwise
+    stand full height across the room (seed 101's h05: a real person 0.45 m "behind" it)."""
+
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
     a mirror that holds a person's image; a flat piece of a body or a chair's back is smaller."""
@@ -210,12 +216,24 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
             found: list[Plane] = []
             for class_index, name in enumerate(LAYOUT_CLASSES):
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
+            found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
                 found += _clutter_surfaces(fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg), found, cfg)
             planes = fitted = tuple(found)
         last = (labels, planes)
         ms = (time.perf_counter() - start) * 1e3
         yield replace(frame, planes=planes, timings_ms={**frame.timings_ms, "planes": ms})
+
+
+def _upright_walls(planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
+    """The planes less the walls tilted more than cfg.wall_max_tilt_deg, when a floor or ceiling
+    says where up is."""
+    if not any(p.label in ("floor", "ceiling") for p in planes):
+        return planes
+    up = up_direction(planes)
+    limit = np.sin(np.deg2rad(cfg.wall_max_tilt_deg))
+    return [p for p in planes
+            if p.label != "wall" or abs(float(np.dot(p.normal, up))) / float(np.linalg.norm(p.normal)) <= limit]
 
 
 def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
