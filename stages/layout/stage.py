@@ -19,10 +19,11 @@ a person who walked in front of a wall is not wall.
 Where a person stood when the layout was segmented is "other" in it; when they leave, the surface
 behind shows (`revealed_fraction`) and the frame is segmented again. Successive segmentations of the
 same room are merged (`reuse_merge`): per pixel, the heat maps are averaged over the segmentations
-that saw the same surface there (the background: the farthest surface seen), a pixel that a person
-covers in the new frame keeps what earlier frames saw behind them, and a pixel whose surface lies
-farther now (the person left) starts again from the new frame. A camera that moved (layout pixels
-farther, most of them nearer or without depth) starts a new layout.
+that saw the same surface there (the pixel's background), a pixel that a person covers in the new
+frame keeps what earlier frames saw behind them, and a pixel whose surface lies farther now (the
+person left), or nearer and is layout in the new frame (the view moved), starts again from the new
+frame. A camera that moved (layout pixels farther, most of them nearer or without depth) starts a new
+layout.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ class LayoutConfig:
     reuse_min_compared_fraction: float = 0.5
     """Re-segment when fewer than this fraction of the layout pixels still have depth."""
     reuse_max_revealed_fraction: float = 0.02
-    """Re-segment when more than this fraction of the compared pixels shows what the segmented
+    """Re-segment when more than this fraction of the (subsampled) pixels shows what the segmented
     frame did not see: pixels it called other (a person, furniture) that are now farther by more
     than reuse_revealed_jump_m, or that now return no depth over a region (a mirror or a doorway
     the person stood in front of). The reused layout has no label there (a person-shaped hole of
@@ -308,13 +309,18 @@ def layout_changed(
     nearer = float((difference_mm < -threshold_mm).sum()) / max(n_both, 1)
     compared_fraction = n_both / n_layout
     revealed = revealed_fraction(reference_depth_mm, reference_layout_mask, depth_mm, cfg)
-    changed = (
-        compared_fraction < cfg.reuse_min_compared_fraction
-        or farther > cfg.reuse_max_farther_fraction
-        or nearer > cfg.reuse_max_nearer_fraction
-        or (cfg.reuse_max_revealed_fraction > 0 and revealed > cfg.reuse_max_revealed_fraction)
+    changed = _scene_changed(compared_fraction, farther, nearer, cfg) or (
+        cfg.reuse_max_revealed_fraction > 0 and revealed > cfg.reuse_max_revealed_fraction
     )
     return ReuseCheck(n_both, compared_fraction, farther, nearer, revealed, changed)
+
+
+def _scene_changed(compared_fraction: float, farther: float, nearer: float, cfg: LayoutConfig) -> bool:
+    """The camera or the room changed (not only a revealed surface or the age limit): too little of
+    the layout left with depth, or too much of it farther or nearer."""
+    return (compared_fraction < cfg.reuse_min_compared_fraction
+            or farther > cfg.reuse_max_farther_fraction
+            or nearer > cfg.reuse_max_nearer_fraction)
 
 
 def revealed_fraction(
@@ -388,13 +394,6 @@ def _regions(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
     return cv2.morphologyEx(mask.view(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8)).view(bool)
 
 
-def _scene_changed(check: ReuseCheck, cfg: LayoutConfig) -> bool:
-    """The camera or the room changed (not only a revealed surface or the age limit)."""
-    return (check.compared_fraction < cfg.reuse_min_compared_fraction
-            or check.farther_fraction > cfg.reuse_max_farther_fraction
-            or check.nearer_fraction > cfg.reuse_max_nearer_fraction)
-
-
 def _merged(reference: _Reference, heat: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
             cfg: LayoutConfig) -> _Reference:
     """A new segmentation of the same room merged into the reference, per pixel: nearer than the
@@ -457,7 +456,9 @@ def segment_layout(
         else:
             layout = model.predict(frame.depth_mm[None], frame.depth_intrinsics)[0]
             if cfg.reuse:
-                if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(check, cfg):
+                if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(
+                    check.compared_fraction, check.farther_fraction, check.nearer_fraction, cfg
+                ):
                     reference = _merged(reference, layout, frame.depth_mm, cfg)
                     occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
                     layout = reference.layout * ~occluded if occluded.any() else reference.layout
