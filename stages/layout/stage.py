@@ -345,16 +345,22 @@ def nearer_limit_mm(reference_depth_mm: npt.NDArray[np.uint16], cfg: LayoutConfi
     had no depth over a region (not a single dropout), any return now is an occluder: something
     stands where nothing answered before (a person in a doorway, or in front of a surface beyond
     range); keeping the reused layout there would let the planes stage fit "walls" to that person."""
-    z_m = reference_depth_mm.astype(np.float32) * np.float32(1e-3)
-    threshold_mm = np.float32(cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m) * z_m * z_m
-    threshold_mm += np.float32(cfg.reuse_noise_floor_mm)
-    limit = reference_depth_mm.astype(np.int32) - np.ceil(threshold_mm).astype(np.int32)
+    limit = reference_depth_mm.astype(np.int32) - np.ceil(_noise_mm(reference_depth_mm, cfg)).astype(np.int32)
     no_depth = (reference_depth_mm == 0).astype(np.uint8)
     limit[no_depth.astype(bool)] = -1  # an isolated dropout that answers now is noise, not a person
     # Regions without depth (every pixel of a 5x5 neighbourhood), not single dropouts:
     no_depth_region = cv2.erode(no_depth, np.ones((5, 5), np.uint8)).astype(bool)
     limit[no_depth_region] = np.iinfo(np.uint16).max + 1
     return limit
+
+
+def _noise_mm(depth_mm: npt.NDArray[np.uint16], cfg: LayoutConfig) -> npt.NDArray[np.float32]:
+    """(H, W) how far a reading may move between frames as noise: reuse_noise_sigmas sqrt(2)
+    sigma(z) + reuse_noise_floor_mm, sigma(z) = reuse_noise_mm_at_1m z_m^2."""
+    z_m = depth_mm.astype(np.float32) * np.float32(1e-3)
+    threshold_mm = np.float32(cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m) * z_m * z_m
+    threshold_mm += np.float32(cfg.reuse_noise_floor_mm)
+    return threshold_mm
 
 
 def occluders(
@@ -406,9 +412,7 @@ def _merged(reference: _Reference, heat: npt.NDArray[np.float32], depth_mm: npt.
     nearer = _occluders(reference.nearer_limit_mm, depth_mm)  # HxW
     layout_now = labels_from_heatmaps(heat) > 0  # HxW
     occluded = nearer & ~layout_now
-    z_m = background.astype(np.float32) * np.float32(1e-3)
-    threshold_mm = np.float32(cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m) * z_m * z_m
-    farther_limit = background.astype(np.float32) + threshold_mm + np.float32(cfg.reuse_noise_floor_mm)
+    farther_limit = background.astype(np.float32) + _noise_mm(background, cfg)
     restart = _regions(((background > 0) & ((depth_mm == 0) | (depth_mm > farther_limit))) | (nearer & layout_now))
     same = ~restart & ~_regions(occluded)  # HxW
     count = np.where(restart, 1, np.where(same, np.minimum(reference.count + 1, cfg.reuse_merge_frames),
