@@ -423,6 +423,13 @@ def _merged(reference: _Reference, heat: npt.NDArray[np.float32], depth_mm: npt.
     return _reference(layout.astype(np.float32, copy=False), np.where(restart, depth_mm, background), count, cfg)
 
 
+def _without_occluders(reference: _Reference, depth_mm: npt.NDArray[np.uint16]) -> npt.NDArray[np.float32]:
+    """The reference's layout for a frame of the same room: whoever now stands in front of it (nearer
+    than its background) is not layout."""
+    occluded = _occluders(reference.nearer_limit_mm, depth_mm)  # HxW
+    return reference.layout * ~occluded if occluded.any() else reference.layout
+
+
 def _subsample(image: npt.NDArray, step: int) -> npt.NDArray:
     return image[..., step // 2 :: step, step // 2 :: step]
 
@@ -453,9 +460,7 @@ def segment_layout(
         reused = False
         if reference is not None and check is not None and not check.changed and reference.age < cfg.reuse_max_frames:
             reference = replace(reference, age=reference.age + 1)
-            # The room is the same, but whoever now stands in front of it is not layout.
-            occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
-            layout = reference.layout * ~occluded if occluded.any() else reference.layout
+            layout = _without_occluders(reference, frame.depth_mm)
             reused = True
         else:
             layout = model.predict(frame.depth_mm[None], frame.depth_intrinsics)[0]
@@ -464,8 +469,7 @@ def segment_layout(
                     check.compared_fraction, check.farther_fraction, check.nearer_fraction, cfg
                 ):
                     reference = _merged(reference, layout, frame.depth_mm, cfg)
-                    occluded = _occluders(reference.nearer_limit_mm, frame.depth_mm)  # HxW
-                    layout = reference.layout * ~occluded if occluded.any() else reference.layout
+                    layout = _without_occluders(reference, frame.depth_mm)
                 else:
                     reference = _reference(layout, frame.depth_mm, np.ones(frame.depth_mm.shape, np.uint16), cfg)
         yield replace(

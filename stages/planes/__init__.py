@@ -231,9 +231,12 @@ def _upright_walls(planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
     if not any(p.label in ("floor", "ceiling") for p in planes):
         return planes
     up = up_direction(planes)
-    limit = np.sin(np.deg2rad(cfg.wall_max_tilt_deg))
-    return [p for p in planes
-            if p.label != "wall" or abs(float(np.dot(p.normal, up))) / float(np.linalg.norm(p.normal)) <= limit]
+    return [p for p in planes if p.label != "wall" or _upright(p, up, cfg.wall_max_tilt_deg)]
+
+
+def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> bool:
+    """The plane's normal is within max_tilt_deg of horizontal (the plane within it of upright)."""
+    return abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) <= np.sin(np.deg2rad(max_tilt_deg))
 
 
 def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
@@ -241,10 +244,9 @@ def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: Plan
     horizontal, up as recordings.geometry.up_direction gives it) and at least clutter_min_size_m in
     extent."""
     up = up_direction(layout_planes)
-    limit = np.sin(np.deg2rad(cfg.clutter_max_tilt_deg))
     kept = []
     for plane in planes:
-        if abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) > limit:
+        if not _upright(plane, up, cfg.clutter_max_tilt_deg):
             continue
         corners = np.asarray(plane.extent_m, np.float64)
         sides = sorted((float(np.linalg.norm(corners[1] - corners[0])), float(np.linalg.norm(corners[2] - corners[1]))))
