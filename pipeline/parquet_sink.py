@@ -39,6 +39,7 @@ DETECTION_SCHEMA = pa.schema([
     ("point_z_m", pa.float32()),
     ("pair", pa.int32()),
     ("track", pa.int32()),
+    ("verdict_from_track", pa.bool_()),
 ])
 
 FRAME_SCHEMA = pa.schema(
@@ -142,10 +143,12 @@ class ParquetSink:
                 plane = verdicts.plane_index.tolist()
                 point = verdicts.point_m
                 pair, track = verdicts.pair_index.tolist(), verdicts.track_id.tolist()
+                from_track = verdicts.from_track.tolist()
             else:
                 verdict = verdict_infinite = ["unknown"] * count
                 margin = [None] * count
                 plane = pair = track = [-1] * count
+                from_track = [False] * count
                 point = np.full((count, 3), np.nan, np.float32)
             self.detections.extend({
                 "recording": [frame.recording] * count,
@@ -168,6 +171,7 @@ class ParquetSink:
                 "point_z_m": [_nan_to_none(v) for v in point[:, 2].tolist()],
                 "pair": pair,
                 "track": track,
+                "verdict_from_track": from_track,
             })
             self.detection_rows += count
         planes = frame.planes or ()

@@ -180,6 +180,7 @@ class Verdicts:
     point_m: npt.NDArray[np.float32]  # (N, 3) reference point, depth camera frame; nan if unknown
     pair_index: npt.NDArray[np.int32]  # (N,) index of the real detection a reflection mirrors, -1
     track_id: npt.NDArray[np.int32]  # (N,) tracker id, -1 if untracked
+    from_track: npt.NDArray[np.bool_]  # (N,) verdict carried along the track (this frame's was unknown)
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from recordings.frame import Detections, Frame, Intrinsics, Plane, Transform
+from recordings.frame import Detections, Frame, Intrinsics, Plane, Transform, Verdicts
 from recordings.registration import registration_for
 from stages.classify import (
     ClassifyConfig,
@@ -23,7 +23,7 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
-from stages.classify.core import _kernel_point, _numpy_point
+from stages.classify.core import _kernel_point, _numpy_point, unknown_verdicts
 from stages.classify.kernels import connects_in_front, mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
@@ -655,6 +655,10 @@ def test_tracker_keeps_ids_across_frames_and_starts_new_ones() -> None:
     assert ids6[0] not in (*ids0, *ids2)
 
 
+def one_verdict(verdict: str, infinite: str | None = None) -> Verdicts:
+    return dataclasses.replace(unknown_verdicts(1), verdict=(verdict,), verdict_infinite=(infinite or verdict,))
+
+
 def test_smoothing_votes_away_a_single_flipped_frame() -> None:
     box = np.array([[100, 100, 200, 400]], float)
     sequence = ["reflected"] * 4 + ["real"] + ["reflected"] * 2
@@ -663,9 +667,30 @@ def test_smoothing_votes_away_a_single_flipped_frame() -> None:
         out = []
         for i, verdict in enumerate(sequence):
             ids = tracker.update(i, box)
-            out.append(tracker.smooth(ids, (verdict,))[0])
+            out.append(tracker.judge(ids, one_verdict(verdict)).verdict[0])
         assert out[4] == expected_fifth
         assert out[:4] == ["reflected"] * 4
+
+
+def test_track_fill_carries_the_last_known_verdict_of_each_rule_and_marks_it() -> None:
+    box = np.array([[100, 100, 200, 400]], float)
+    sequence = [("unknown", "unknown"), ("reflected", "reflected"), ("real", "reflected"),
+                ("unknown", "unknown"), ("unknown", "unknown")]
+    for fill in (True, False):
+        tracker = Tracker(fill_unknown=fill)
+        out = [tracker.judge(tracker.update(i, box), one_verdict(*pair)) for i, pair in enumerate(sequence)]
+        assert out[0].verdict == ("unknown",) and not out[0].from_track[0]  # nothing known yet
+        assert [v.verdict[0] for v in out[1:3]] == ["reflected", "real"]
+        assert not any(v.from_track[0] for v in out[1:3])
+        for v in out[3:]:
+            assert v.verdict == (("real",) if fill else ("unknown",))
+            assert v.verdict_infinite == (("reflected",) if fill else ("unknown",))
+            assert bool(v.from_track[0]) is fill
+            assert np.isnan(v.margin_m[0]) and v.plane_index[0] == -1  # no measurement is invented
+    other = np.array([[900, 100, 1000, 400]], float)  # a new track has no history to fill from
+    tracker = Tracker(fill_unknown=True)
+    tracker.judge(tracker.update(0, box), one_verdict("reflected"))
+    assert tracker.judge(tracker.update(1, other), one_verdict("unknown")).verdict == ("unknown",)
 
 
 # --- the stage -------------------------------------------------------------------------------
@@ -707,6 +732,21 @@ def test_classify_stage_verdicts_tracks_timings_and_unknown_frames() -> None:
     assert list(out[5].verdicts.track_id) == [0, 1]  # tracks restart with a new recording
     for frame in out:
         assert frame.timings_ms["classify"] >= 0 and frame.timings_ms["detect"] == 1.0
+
+
+def test_classify_stage_fills_unknown_from_the_track_where_the_depth_sees_nobody() -> None:
+    scene, real, reflection = mirror_room()
+    blind = np.zeros_like(scene.depth_mm)  # the frame has depth, but none where the people are
+    frames = [scene_frame(scene, 0), scene_frame(scene, 1, depth_mm=blind), scene_frame(scene, 2, depth_mm=None)]
+    for fill in (True, False):
+        out = list(classify(iter(frames), ClassifyConfig(track_fill=fill)))
+        assert out[0].verdicts.verdict == ("real", "reflected") and not out[0].verdicts.from_track.any()
+        expected = ("real", "reflected") if fill else ("unknown", "unknown")
+        assert out[1].verdicts.verdict == expected and out[1].verdicts.verdict_infinite == expected
+        assert list(out[1].verdicts.from_track) == [fill, fill]
+        assert np.isnan(out[1].verdicts.point_m).all()
+        assert out[2].verdicts.verdict == ("unknown", "unknown")  # a frame without depth is not judged
+        assert not out[2].verdicts.from_track.any()
 
 
 def test_config_validation() -> None:

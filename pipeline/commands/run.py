@@ -43,6 +43,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "ClassifyConfig.framed_picture_border")
     p.add_argument("--smooth-window", type=int, default=0,
                    help="smooth verdicts along each track over this many frames (majority); 0: off")
+    p.add_argument("--no-track-fill", action="store_true",
+                   help="keep `unknown` where the depth does not see a tracked detection, instead of its "
+                        "track's last known verdict (ClassifyConfig.track_fill)")
     p.add_argument("--rerun", default="save", help="save (DIR/<recording>.rrd) | spawn | connect[=URL] | off")
     p.add_argument("--rerun-heavy-every", type=int, default=1,
                    help="log images and point clouds every N-th frame (and on reflected/unknown frames)")
@@ -89,7 +92,7 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
         layout = LayoutConfig(weights=str(args.layout_weights) if args.layout_weights else None, device=args.device,
                               reuse=not args.no_layout_reuse)
         planes = PlanesConfig(fit_clutter=not args.no_clutter_check)
-        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
+        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window, track_fill=not args.no_track_fill,
                                   opening_check=not args.no_opening_check,
                                   framed_picture_border=not args.no_framed_border,
                                   clutter_check=not args.no_clutter_check)

@@ -104,7 +104,8 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
     """Adds `verdicts` (one per detection, none dropped) and timings_ms["classify"]. The kernels
     are loaded (or compiled) before the first frame, outside its timing."""
     warm_up()
-    tracker = Tracker(cfg.track_min_iou, cfg.track_max_age_frames, cfg.smooth_window)
+    tracker = Tracker(cfg.track_min_iou, cfg.track_max_age_frames, cfg.smooth_window,
+                      fill_unknown=cfg.track_fill)
     recording: str | None = None
     walls_key: tuple[object, ...] | None = None
     walls: WallSet | None = None
@@ -137,8 +138,10 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
         if cfg.track and count:
             assert detections is not None
             track_id = tracker.update(frame.index, detections.boxes)
-            verdict = tracker.smooth(track_id, verdicts.verdict)
-            verdicts = dataclasses.replace(verdicts, verdict=verdict, track_id=track_id)
+            if problem is None:
+                verdicts = tracker.judge(track_id, verdicts)
+            else:  # a frame that was not judged (no depth, no planes) keeps `unknown`
+                verdicts = dataclasses.replace(verdicts, track_id=track_id)
         problems = frame.problems + ((problem,) if problem is not None else ())
         elapsed_ms = (time.perf_counter() - start) * 1e3
         yield dataclasses.replace(

@@ -151,6 +151,10 @@ class ClassifyConfig:
     """A track unseen for more frames than this ends."""
     smooth_window: int = 0
     """Majority vote of the last n known verdicts along a track (0 or 1: off)."""
+    track_fill: bool = True
+    """An `unknown` verdict of a tracked detection in a frame that was judged takes its track's
+    last known verdict (the majority of the last smooth_window ones when smoothing), for both rules,
+    marked in `from_track`: who walks out of the depth camera's view stays what they were judged."""
 
     def __post_init__(self) -> None:
         if self.rule not in ("extent", "infinite"):

@@ -404,6 +404,7 @@ def unknown_verdicts(count: int) -> Verdicts:
         point_m=np.full((count, 3), np.nan, np.float32),
         pair_index=np.full(count, -1, np.int32),
         track_id=np.full(count, -1, np.int32),
+        from_track=np.zeros(count, bool),
     )
 
 
@@ -829,4 +830,5 @@ def classify_frame(
         point_m=points.astype(np.float32),
         pair_index=pairs,
         track_id=np.full(count, -1, np.int32),
+        from_track=np.zeros(count, bool),
     )

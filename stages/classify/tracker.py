@@ -1,18 +1,25 @@
-"""A simple tracker: greedy box-IoU association across frames, and optional verdict smoothing.
+"""A simple tracker: greedy box-IoU association across frames; verdicts along a track.
 
 Greedy matching on IoU (highest pairs first) is enough for a fixed camera watching a few people;
 it needs no scipy. State lives in the `Tracker` object, one per recording.
+
+Along a track, `Tracker.judge` can smooth verdicts (majority of the last n known ones) and fill an
+`unknown` verdict from the track's known ones: a person, or a reflection, who walks out of the depth
+camera's field of view (the color camera sees wider) or onto no-return pixels stays what they were
+judged to be while the depth saw them. Only earlier frames count (the stage streams); a filled
+verdict is marked (`Verdicts.from_track`) and keeps no margin, plane or point.
 """
 
 from __future__ import annotations
 
 from collections import Counter, deque
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import Verdict
+from recordings.frame import Verdict, Verdicts
 
 
 def box_iou(a: npt.NDArray[np.floating], b: npt.NDArray[np.floating]) -> npt.NDArray[np.float64]:
@@ -37,16 +44,20 @@ class _Track:
     track_id: int
     box: npt.NDArray[np.float64]  # (4,)
     last_frame: int
-    verdicts: deque[Verdict] = field(default_factory=deque)
+    verdicts: deque[Verdict] = field(default_factory=deque)  # last known, configured rule
+    verdicts_infinite: deque[Verdict] = field(default_factory=deque)  # last known, paper's rule
 
 
 class Tracker:
     """Assigns track ids to each frame's boxes; call `reset()` between recordings."""
 
-    def __init__(self, min_iou: float = 0.3, max_age_frames: int = 5, smooth_window: int = 0):
+    def __init__(
+        self, min_iou: float = 0.3, max_age_frames: int = 5, smooth_window: int = 0, fill_unknown: bool = False
+    ):
         self.min_iou = min_iou
         self.max_age_frames = max_age_frames
         self.smooth_window = smooth_window
+        self.fill_unknown = fill_unknown
         self._tracks: list[_Track] = []
         self._next_id = 0
 
@@ -79,26 +90,43 @@ class Tracker:
         for di in np.nonzero(ids < 0)[0]:
             if not np.isfinite(boxes[di]).all():
                 continue
-            track = _Track(self._next_id, boxes[di], frame_index, deque(maxlen=max(self.smooth_window, 1)))
+            window = max(self.smooth_window, 1)
+            track = _Track(self._next_id, boxes[di], frame_index, deque(maxlen=window), deque(maxlen=window))
             self._tracks.append(track)
             ids[di] = track.track_id
             self._next_id += 1
         return ids
 
-    def smooth(
-        self, track_ids: npt.NDArray[np.int32], verdicts: tuple[Verdict, ...]
-    ) -> tuple[Verdict, ...]:
-        """Record this frame's verdicts on their tracks; with smooth_window > 1 return, per
-        detection, the majority of its track's last known verdicts (ties keep this frame's)."""
+    def judge(self, track_ids: npt.NDArray[np.int32], verdicts: Verdicts) -> Verdicts:
+        """Record this frame's known verdicts (both rules) on their tracks, then per detection:
+        with smooth_window > 1 the majority of its track's last known verdicts (ties keep this
+        frame's); with fill_unknown, an `unknown` takes that majority (the last known verdict
+        when not smoothing) and is marked in `from_track`. Returns verdicts with `track_id` set."""
         by_id = {t.track_id: t for t in self._tracks}
-        out: list[Verdict] = list(verdicts)
-        for i, (track_id, verdict) in enumerate(zip(track_ids, verdicts)):
-            track = by_id.get(int(track_id))
-            if track is None or verdict == "unknown":
+        verdict, infinite = list(verdicts.verdict), list(verdicts.verdict_infinite)
+        from_track = verdicts.from_track.copy()
+        for i, track_id in enumerate(track_ids.tolist()):
+            track = by_id.get(track_id)
+            if track is None:
                 continue
-            track.verdicts.append(verdict)
-            if self.smooth_window > 1:
-                (top, top_count), *rest = Counter(track.verdicts).most_common() or [(verdict, 0)]
-                if not rest or rest[0][1] < top_count:
-                    out[i] = top
-        return tuple(out)
+            if verdict[i] != "unknown":
+                track.verdicts.append(verdict[i])
+                if self.smooth_window > 1:
+                    verdict[i] = _majority(track.verdicts, verdict[i])
+            elif self.fill_unknown and track.verdicts:
+                verdict[i] = _majority(track.verdicts, track.verdicts[-1])
+                from_track[i] = True
+            if infinite[i] != "unknown":
+                track.verdicts_infinite.append(infinite[i])
+            elif self.fill_unknown and track.verdicts_infinite:
+                infinite[i] = _majority(track.verdicts_infinite, track.verdicts_infinite[-1])
+        return dataclasses.replace(
+            verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite),
+            track_id=np.asarray(track_ids, np.int32), from_track=from_track,
+        )
+
+
+def _majority(history: deque[Verdict], tie: Verdict) -> Verdict:
+    """The most common verdict in `history`; `tie` when two are equally common."""
+    (top, top_count), *rest = Counter(history).most_common()
+    return top if not rest or rest[0][1] < top_count else tie
