@@ -257,7 +257,10 @@ class RerunLogger:
         for index in range(len(detections)):
             verdict = verdicts.verdict[index] if verdicts is not None else "unknown"
             margin = float(verdicts.margin_m[index]) if verdicts is not None else float("nan")
-            labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
+            if verdicts is not None and verdicts.from_track[index]:  # carried along the track: no margin
+                labels.append(f"{verdict} {detections.scores[index]:.2f} (track)")
+            else:
+                labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
             colors.append(VERDICT_RGBA[verdict])
         xyxy = detections.boxes.reshape(-1, 4)
         self.stream.log(BOXES, rr.Boxes2D(centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2, half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
