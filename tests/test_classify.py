@@ -228,6 +228,21 @@ def test_a_person_seen_in_a_wardrobe_door_is_its_mirror_image() -> None:
     assert verdicts_of(scene, dataclasses.replace(CLUTTER, rule="infinite")).verdict == ("real",)
 
 
+def test_a_wardrobe_mirror_that_returns_no_depth_around_the_door_is_a_reflection() -> None:
+    # the door at z 2.5 with a narrow mirror (0.24 m wide); the image (at z 4.8) and the room it
+    # shows lie beyond the sensor's range: the box's only depth is the door beside the mirror
+    door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.12, 0.12), (-0.7, 0.9)))
+    scene = beyond_range(clutter_scene(door, (0.0, 0.1, 4.8)))
+    assert verdicts_of(scene, NO_FRAME).verdict == ("real",)  # the door is the near mode
+    v = verdicts_of(scene, CLUTTER)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == 1
+    assert np.isnan(v.margin_m[0]) and np.isnan(v.point_m[0]).all()
+    assert verdicts_of(scene, dataclasses.replace(CLUTTER, no_depth_in_surface=False)).verdict == ("real",)
+    # a real person in front of the same door, the mirror returning nothing: their own points decide
+    front = beyond_range(clutter_scene(door, (0.0, 0.1, 1.9)))
+    assert verdicts_of(front, CLUTTER).verdict == ("real",)
+
+
 def test_a_person_behind_a_counter_rises_above_it_and_is_real() -> None:
     # a 1 m high counter front at z 2 and a person standing behind it: behind the surface, but their
     # box reaches above it, so it does not hold them

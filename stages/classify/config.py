@@ -132,6 +132,11 @@ class ClassifyConfig:
     of sight crossing it within its extent, is the image in a mirror set in it: `reflected` (plane:
     the surface). Seeds 101 / 202 / 505: reflections flagged +7.4 / +11.1 / +12.0 points, real
     people flagged unchanged; held-out 9001 +1.2."""
+    no_depth_in_surface: bool = True
+    """Clutter check: a box held by a clutter surface whose reference point lies on that surface
+    (the door around the mirror) and whose depth-image area mostly returns no depth
+    (no_depth_on_wall_fraction), with too few points off the surface, is `reflected` (plane: the
+    surface, margin and point null): a mirror in a door showing a room beyond the sensor's range."""
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""

@@ -708,12 +708,38 @@ def _judge_in_surfaces(
         point = (_kernel_point if kernel else _numpy_point)(
             depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
         if not np.isfinite(point).all():
+            row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg)
+            if row is not None:  # the "person" was the door, around a mirror that returns nothing
+                verdict[i], margin_m[i], points[i] = "reflected", np.nan, np.nan
+                plane_index[i], deciding[i], known[i] = surfaces.plane_index[row], -1, False
             continue
         behind = judge(point[None], surfaces, tight, kernel)
         row = int(behind.deciding[0])
         if behind.reflected[0] and row in holding:
             verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
             plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+
+
+def _door_without_depth(
+    depth_mm: npt.NDArray[np.uint16], box: npt.NDArray[np.float64], point_m: npt.NDArray[np.float64],
+    surfaces: WallSet, holding: list[int], registration: Registration, cfg: ClassifyConfig,
+) -> int | None:
+    """cfg.no_depth_in_surface: the row of the holding surface that `point_m` (the box's first
+    reference point) lies on, within plane_band_m, when at least cfg.no_depth_on_wall_fraction of
+    the box's depth window returns no depth; else None. The box's own points were the door around
+    a mirror, and the mirror returns nothing (the room it shows lies beyond the sensor's range)."""
+    if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0:
+        return None
+    window = registration.depth_box(box, float(point_m[2]))
+    if window is None or window_area(window) == 0:
+        return None
+    r0, r1, c0, c1 = window
+    if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) < cfg.no_depth_on_wall_fraction * window_area(window):
+        return None
+    for row in holding:
+        if abs(float(surfaces.normals[row] @ point_m + surfaces.offsets_m[row])) < cfg.plane_band_m:
+            return row
+    return None
 
 
 def classify_frame(
