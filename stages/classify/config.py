@@ -136,7 +136,9 @@ class ClassifyConfig:
     """Clutter check: a box held by a clutter surface whose reference point lies on that surface
     (the door around the mirror) and whose depth-image area mostly returns no depth
     (no_depth_on_wall_fraction), with too few points off the surface, is `reflected` (plane: the
-    surface, margin and point null): a mirror in a door showing a room beyond the sensor's range."""
+    surface, margin and point null): a mirror in a door showing a room beyond the sensor's range.
+    Tuning seeds 202 / 808: reflections flagged +0.3 / +2.0 points; 101, 505, 606 and real people
+    unchanged."""
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""
@@ -159,7 +161,9 @@ class ClassifyConfig:
     track_fill: bool = True
     """An `unknown` verdict of a tracked detection in a frame that was judged takes its track's
     last known verdict (the majority of the last smooth_window ones when smoothing), for both rules,
-    marked in `from_track`: who walks out of the depth camera's view stays what they were judged."""
+    marked in `from_track`: who walks out of the depth camera's view stays what they were judged.
+    Tuning seeds 101 / 202 / 505 / 606: reflections flagged +0.7 / +0.3 / +4.8 / +0.6 points, real
+    people unchanged."""
 
     def __post_init__(self) -> None:
         if self.rule not in ("extent", "infinite"):
