@@ -750,7 +750,7 @@ def test_classify_stage_verdicts_tracks_timings_and_unknown_frames() -> None:
 
 
 def test_classify_stage_fills_unknown_from_the_track_where_the_depth_sees_nobody() -> None:
-    scene, real, reflection = mirror_room()
+    scene, _, _ = mirror_room()
     blind = np.zeros_like(scene.depth_mm)  # the frame has depth, but none where the people are
     frames = [scene_frame(scene, 0), scene_frame(scene, 1, depth_mm=blind), scene_frame(scene, 2, depth_mm=None)]
     for fill in (True, False):

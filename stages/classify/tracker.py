@@ -12,8 +12,8 @@ verdict is marked (`Verdicts.from_track`) and keeps no margin, plane or point.
 
 from __future__ import annotations
 
-from collections import Counter, deque
 import dataclasses
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
