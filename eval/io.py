@@ -33,6 +33,7 @@ OPTIONAL_DETECTION_COLUMNS: dict[str, type[pl.DataType]] = {
     "plane": pl.Int32,
     "pair": pl.Int32,
     "track": pl.Int32,
+    "verdict_from_track": pl.Boolean,
 }
 
 TRUTH_COLUMNS: dict[str, type[pl.DataType]] = {

@@ -198,8 +198,14 @@ def _confusion_line(conf: dict) -> str:
         f"Filter at score >= {conf['min_score']}: flags {_pct(h['reflections_flagged'], False)} of "
         f"{h['reflections']} detections of reflections, wrongly flags {_pct(h['real_flagged'], False)} of "
         f"{h['real']} detections of real people; {_pct(h['unknown_share'], False)} of {h['detections']} "
-        f"detections unknown; {_pct(h['pairing_rate'], False)} of reflections paired."
+        f"detections unknown{_from_track_part(h)}; {_pct(h['pairing_rate'], False)} of reflections paired."
     )
+
+
+def _from_track_part(headline: dict) -> str:
+    """', X % carried along tracks' when the results say which verdicts were (verdict_from_track)."""
+    share = headline.get("from_track_share", float("nan"))
+    return "" if share is None or not math.isfinite(share) else f", {_pct(share, False)} carried along tracks"
 
 
 def _json_safe(obj):
@@ -312,6 +318,8 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
             "unknown_share": share(unknown, d.height),
             "pairing_rate": share(paired, refl),
             "flagged_paired": share(flagged.filter(pl.col("pair") >= 0).height, flagged.height),
+            "from_track_share": (share(int(d["verdict_from_track"].sum()), d.height)
+                                 if "verdict_from_track" in d.columns else float("nan")),
         },
     }
 
