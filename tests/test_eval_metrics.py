@@ -138,3 +138,23 @@ def test_fast_replicate_path_equals_summarize():
                 assert math.isnan(row[j]), (name, w)
             else:
                 assert row[j] == pytest.approx(slow[name], abs=1e-12), (name, w)
+
+
+def test_headline_counts_verdicts_carried_along_tracks_when_the_results_mark_them() -> None:
+    import polars as pl
+
+    from eval.report import _confusion, _confusion_line
+
+    d = pl.DataFrame({
+        "score": [0.9, 0.9, 0.9, 0.3],
+        "truth": ["reflection", "reflection", "real", "real"],
+        "verdict": ["reflected", "reflected", "real", "unknown"],
+        "pair": [-1, -1, -1, -1],
+        "verdict_from_track": [False, True, False, True],
+    })
+    conf = _confusion(d, "verdict", 0.5)
+    assert conf["headline"]["from_track_share"] == pytest.approx(1 / 3)  # of the 3 at score >= 0.5
+    assert "33.3 % carried along tracks" in _confusion_line(conf)
+    older = _confusion(d.drop("verdict_from_track"), "verdict", 0.5)  # results written before the column
+    assert math.isnan(older["headline"]["from_track_share"])
+    assert "carried" not in _confusion_line(older)
