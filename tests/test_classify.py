@@ -179,18 +179,18 @@ def test_the_opening_walk_starts_from_the_persons_pixels_behind_the_wall_only() 
 
 
 def framed_mirror_scene(with_frame: bool, hole_x_m: float = 0.3, hole_y_m: float = 0.6,
-                        center_m: tuple[float, float] = (0.0, 0.0)) -> Scene:
+                        center_m: tuple[float, float] = (0.0, 0.0), person_z_m: float = 4.0) -> Scene:
     """A room (back wall at z 6, floor 1.2 m below the camera); a free-standing mirror at z 2.5 seen
     as its 5 cm frame around a hole (x -hole_x_m..hole_x_m, y -hole_y_m..hole_y_m about center_m)
-    through which a person appears at z 4, in front of the back wall: no wall plane is crossed, only
-    the frame tells."""
+    through which a person appears at z person_z_m (the cuboid's centre), in front of the back wall:
+    no wall plane is crossed, only the frame tells."""
     room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
     (cx, cy), x, y, e = center_m, hole_x_m, hole_y_m, 0.05
     frame = [wall_z(2.5, (cx - x - e, cx + x + e), (cy - y - e, cy - y), "other"),
              wall_z(2.5, (cx - x - e, cx + x + e), (cy + y, cy + y + e), "other"),
              wall_z(2.5, (cx - x - e, cx - x), (cy - y, cy + y), "other"),
              wall_z(2.5, (cx + x, cx + x + e), (cy - y, cy + y), "other")]
-    person = (cx * 4.0 / 2.5, 0.1 + cy * 4.0 / 2.5, 4.0)  # seen through the middle of the hole
+    person = (cx * person_z_m / 2.5, 0.1 + cy * person_z_m / 2.5, person_z_m)  # seen through the hole's middle
     return build_scene(room + (frame if with_frame else []), [[0]], [person])
 
 
@@ -262,6 +262,16 @@ def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() ->
     assert v.verdict == ("reflected",) and v.verdict_infinite == ("real",)
     assert v.plane_index[0] == -1 and v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.05)
     assert verdicts_of(framed_mirror_scene(True), dataclasses.replace(CFG, framed_check=False)).verdict == ("real",)
+
+
+def test_a_reflection_just_behind_its_frame_is_closed_in_by_the_frame() -> None:
+    # the image's front 0.10 m behind the frame (a person beside the mirror): less than the
+    # behind-the-wall margin at 2.6 m (0.114 m), more than 0.75 of it
+    scene = framed_mirror_scene(True, person_z_m=2.75)
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert v.margin_m[0] == pytest.approx(-0.10, abs=0.03)
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_margin_fraction=1.0)).verdict == ("real",)
 
 
 def beyond_range(scene: Scene, range_m: float = 4.5) -> Scene:

@@ -142,6 +142,12 @@ class ClassifyConfig:
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""
+    framed_margin_fraction: float = 0.75
+    """Framed check: the frame stands in front of the person by more than this fraction of the
+    behind-the-wall margin (margin_base_m + the sensor's noise at the person's depth): a person
+    beside a free-standing mirror has a reflection just behind its frame. Tuning seeds 606 / 808 /
+    909: reflections flagged +0.2 / +0.5 / +1.3 points at 0.75 (101, 202, 505 unchanged), real
+    people unchanged; at 0.5 the same but 808 +0.6 and one real person's duplicate box more on 505."""
     framed_max_fraction: float = 0.5
     """Framed check: the largest region (fraction of the depth image) that can be a mirror's image
     (a free-standing mirror 1.5 m from the camera fills a third of the picture)."""
