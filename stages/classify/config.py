@@ -107,9 +107,9 @@ class ClassifyConfig:
     """Extent rule: a person judged `real` against the walls is `reflected` when the region seen
     behind them is closed in on every side by a nearer surface: the walk from their pixels over
     continuing or farther depth (never onto a nearer jump) stays under framed_max_fraction of the
-    image and meets nearer pixels at its top, bottom, left and right. That is a mirror's edge, on a
-    wardrobe or a stand as much as on a wall; a real person's background is the room, which leads
-    everywhere. The region must hold at least min_support_fraction of the box's area (in depth
+    image and meets nearer pixels (by framed_margin_fraction of the margin) at its top, bottom, left
+    and right. That is a mirror's edge, on a wardrobe or a stand as much as on a wall; a real
+    person's background is the room, which leads everywhere. The region must hold at least min_support_fraction of the box's area (in depth
     pixels): a speck of a body walled in by nearer furniture is not a mirror's image. Such a verdict
     has plane -1 and margin_m = the frame's mean depth minus the person's."""
     framed_picture_border: bool = True

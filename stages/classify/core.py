@@ -629,7 +629,7 @@ def framed_margin_m(
 ) -> float | None:
     """cfg.framed_check for one reference point: the frame's mean depth minus the person's when the
     region behind them is closed in on all four sides by a nearer surface that stands in front of
-    them by more than the behind-the-wall margin; None otherwise. A region under `min_pixels` (the
+    them by more than cfg.framed_margin_fraction of the behind-the-wall margin; None otherwise. A region under `min_pixels` (the
     person's own minimal support: a speck of a body cut out by nearer furniture) is no mirror."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
