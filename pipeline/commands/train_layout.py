@@ -17,6 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from stages.layout.features import FEATURE_SETS
 from stages.layout.training import AugmentConfig, TrainConfig
 
 _DEFAULTS = TrainConfig(shards=(), out="")
@@ -38,7 +39,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--boxroom-seed", type=int, default=1, help="seed of the box rooms (default %(default)s)")
     p.add_argument("--out", type=Path, required=True, metavar="W.pt", help="weights to write")
     p.add_argument("--arch", choices=["two_stage", "single"], default=_DEFAULTS.architecture)
-    p.add_argument("--features", choices=["v1", "v2"], default=_DEFAULTS.features,
+    p.add_argument("--features", choices=list(FEATURE_SETS), default=_DEFAULTS.features,
                    help="input feature set: v1, the 6 scale-free channels; v2, those plus the metric "
                         "plane offset |n.X| (default %(default)s)")
     p.add_argument("--widths", default=",".join(map(str, _DEFAULTS.widths)), metavar="W0,W1,...",

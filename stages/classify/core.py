@@ -629,8 +629,9 @@ def framed_margin_m(
 ) -> float | None:
     """cfg.framed_check for one reference point: the frame's mean depth minus the person's when the
     region behind them is closed in on all four sides by a nearer surface that stands in front of
-    them by more than cfg.framed_margin_fraction of the behind-the-wall margin; None otherwise. A region under `min_pixels` (the
-    person's own minimal support: a speck of a body cut out by nearer furniture) is no mirror."""
+    them by more than cfg.framed_margin_fraction of the behind-the-wall margin; None otherwise. A
+    region under `min_pixels` (the person's own minimal support: a speck of a body cut out by nearer
+    furniture) is no mirror."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
@@ -732,10 +733,11 @@ def _door_without_depth(
     if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0:
         return None
     window = registration.depth_box(box, float(point_m[2]))
-    if window is None or window_area(window) == 0:
+    area = window_area(window)
+    if window is None or area == 0:
         return None
     r0, r1, c0, c1 = window
-    if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) < cfg.no_depth_on_wall_fraction * window_area(window):
+    if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) < cfg.no_depth_on_wall_fraction * area:
         return None
     for row in holding:
         if abs(float(surfaces.normals[row] @ point_m + surfaces.offsets_m[row])) < cfg.plane_band_m:

@@ -299,11 +299,7 @@ def layout_changed(
     if n_layout == 0:
         # Nothing to compare with (no layout seen): segment again.
         return ReuseCheck(0, 0.0, 0.0, 0.0, 0.0, True)
-    z_m = reference[both] * 1e-3
-    threshold_mm = (
-        cfg.reuse_noise_sigmas * np.sqrt(2) * cfg.reuse_noise_mm_at_1m * z_m * z_m
-        + cfg.reuse_noise_floor_mm
-    )
+    threshold_mm = _noise_mm(reference_depth_mm, cfg)[both]
     difference_mm = current[both] - reference[both]  # + farther
     farther = float((difference_mm > threshold_mm).sum()) / max(n_both, 1)
     nearer = float((difference_mm < -threshold_mm).sum()) / max(n_both, 1)
@@ -381,7 +377,6 @@ class _Reference:
     depth_mm: npt.NDArray[np.uint16]  # (h, w) the background's depth, subsampled
     layout_mask: npt.NDArray[np.bool_]  # (h, w) wall/floor/ceiling at the subsampled pixels
     layout: npt.NDArray[np.float32]  # (3, H, W) heat maps averaged over `count` segmentations
-    shape: tuple[int, int]
     age: int  # frames since the last segmentation
     background_mm: npt.NDArray[np.uint16]  # (H, W) the surface each pixel's heat was seen on
     count: npt.NDArray[np.uint16]  # (H, W) segmentations averaged at each pixel
@@ -391,7 +386,7 @@ def _reference(layout: npt.NDArray[np.float32], background_mm: npt.NDArray[np.ui
                count: npt.NDArray[np.uint16], cfg: LayoutConfig) -> _Reference:
     labels = labels_from_heatmaps(_subsample(layout, cfg.reuse_step_px))
     return _Reference(nearer_limit_mm(background_mm, cfg), _subsample(background_mm, cfg.reuse_step_px).copy(),
-                      labels > 0, layout, background_mm.shape, 1, background_mm, count)
+                      labels > 0, layout, 1, background_mm, count)
 
 
 def _regions(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
@@ -454,7 +449,7 @@ def segment_layout(
             )
             continue
         check = None
-        if cfg.reuse and reference is not None and reference.shape == frame.depth_mm.shape:
+        if cfg.reuse and reference is not None and reference.background_mm.shape == frame.depth_mm.shape:
             depth_sub = _subsample(frame.depth_mm, cfg.reuse_step_px)
             check = layout_changed(reference.depth_mm, reference.layout_mask, depth_sub, cfg)
         reused = False
