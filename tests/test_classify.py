@@ -23,7 +23,7 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
-from stages.classify.core import _kernel_point, _numpy_point, unknown_verdicts
+from stages.classify.core import _kernel_point, _numpy_point, clutter_surfaces, surfaces_holding_box, unknown_verdicts
 from stages.classify.kernels import connects_in_front, mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
@@ -255,6 +255,23 @@ def test_a_person_beside_a_wardrobe_is_real() -> None:
     # behind the door's plane but beside the door: the box is not within its extent
     scene = clutter_scene(panel(2.5, (-1.4, -0.4), (-1.0, 1.0)), (0.3, 0.35, 3.0))
     assert verdicts_of(scene, CLUTTER).verdict == ("real",)
+
+
+def test_a_surface_holds_a_box_where_the_depth_camera_does_not_see_it() -> None:
+    # a door at z 2.5 reaching past the left edge of the depth image (there at x -1.77 m): its
+    # fitted extent ends at that edge, but the color camera sees wider
+    scene = clutter_scene(panel(2.5, (-2.4, -1.2), (-1.0, 1.0)), (1.5, 0.1, 3.0))
+    surfaces = clutter_surfaces(scene.planes, CFG)
+    assert np.asarray(scene.planes[1].extent_m)[:, 0].min() > -1.8  # what the depth saw
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+
+    def box(x0: float, x1: float) -> np.ndarray:  # the color box of a rectangle on the door
+        corners = np.array([[x, y, 2.5] for x in (x0, x1) for y in (-0.5, 0.5)])
+        return color_box(corners, scene.color_intrinsics, scene.color_from_depth).astype(np.float64)
+
+    assert surfaces_holding_box(box(-2.1, -1.4), surfaces, registration, 0.05) == [0]  # left corners unseen
+    assert surfaces_holding_box(box(-1.7, -0.9), surfaces, registration, 0.05) == []  # past its seen side
+    assert surfaces_holding_box(box(-2.35, -2.0), surfaces, registration, 0.05) == []  # no corner seen
 
 
 def test_a_person_closed_in_by_a_nearer_frame_is_a_reflection_off_the_walls() -> None:
@@ -518,7 +535,7 @@ def test_reflection_in_a_mirror_that_returns_no_depth_is_reflected_when_the_layo
     v = classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG, layout=layout)
     assert v.verdict[real] == "real" and v.verdict[reflection] == "reflected"
     assert np.isnan(v.margin_m[reflection]) and np.isnan(v.point_m[reflection]).all()
-    assert v.pair_index[reflection] == -1
+    assert v.pair_index[reflection] == -1 and v.plane_index[reflection] == 0  # the wall holding it
     without_layout = classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG)
     assert without_layout.verdict[reflection] == "unknown"
     # half-size layout heat maps work the same (windows are scaled)
@@ -526,6 +543,27 @@ def test_reflection_in_a_mirror_that_returns_no_depth_is_reflected_when_the_layo
     assert classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG, layout=half).verdict == v.verdict
     off = dataclasses.replace(CFG, no_depth_on_wall_fraction=0.0)
     assert classify_frame(depth_mm, scene.boxes, scene.planes, registration, off, layout=layout).verdict[reflection] == "unknown"
+
+
+def test_a_person_beyond_range_before_a_far_wall_beyond_range_is_unknown_not_reflected() -> None:
+    # an L-shaped room: a side wall on the left, seen and fitted; to the right the other arm, whose
+    # far wall (6 m) and the person in front of it (5 m) lie beyond the sensor's range. The layout
+    # calls that region wall, and the person's box has no depth: the no-depth-on-wall rule would
+    # take it for a mirror, but no fitted wall holds the box
+    quads = [wall_x(-1.5, (0.5, 4.0), (-1.5, 1.5)), wall_z(4.0, (-1.5, 0.0), (-1.5, 1.5)),
+             wall_z(6.0, (0.0, 4.0), (-1.5, 1.5))]
+    scene = build_scene(quads, [[0], [1]], [(-0.6, 0.2, 2.0), (1.2, 0.2, 5.0)])
+    depth_mm = scene.depth_mm.copy()
+    depth_mm[depth_mm > 4500] = 0  # the sensor's range
+    layout_wall = (scene.depth_mm > 0) & ((depth_mm == 0) | (depth_mm > 3900))  # walls, the far one too
+    layout = np.stack([layout_wall, np.zeros_like(layout_wall), np.zeros_like(layout_wall)]).astype(np.float32)
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+    v = classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG, layout=layout)
+    assert v.verdict == ("real", "unknown")
+    # the same far wall, fitted (as if within range around the box), holds the box: reflected
+    far = build_scene(quads, [[0], [1], [2]], [(-0.6, 0.2, 2.0), (1.2, 0.2, 5.0)]).planes[2]
+    held = classify_frame(depth_mm, scene.boxes, (*scene.planes, far), registration, CFG, layout=layout)
+    assert held.verdict == ("real", "reflected") and held.plane_index[1] == 2
 
 
 def test_no_depth_mirror_with_an_occluder_in_front_of_the_reflection() -> None:

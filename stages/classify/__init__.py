@@ -95,7 +95,7 @@ def warm_up() -> None:
     judge_points(np.ones((1, 3)), np.ones((1, 3)), np.zeros(1), np.ones(1, bool), np.zeros((1, 3)),
                  np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.1, 0.05, 0.01)
     surfaces_holding(np.zeros(3), np.ones((4, 3)), np.ones((1, 3)), np.zeros(1), np.ones(1, bool), np.zeros((1, 3)),
-                     np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.05)
+                     np.zeros((1, 2, 3)), np.zeros((1, 4, 2)), np.zeros((1, 4)), 0.05, np.ones(6))
     kinect = registration_for(Intrinsics.kinect2_depth(), Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth())
     kinect.depth_window(np.array([900.0, 500.0, 1000.0, 600.0]))  # the box-window kernel
 

@@ -75,10 +75,17 @@ class ClassifyConfig:
     give the same mode and median). 0: every pixel."""
     no_depth_on_wall_fraction: float = 0.5
     """A box with little depth of its own (min_support_fraction) whose depth-image area is at
-    least this much wall (by the layout) without depth return is `reflected`: a mirror that
+    least this much wall (by the layout) without depth return, and whose corners' lines of sight
+    all meet one fitted wall inside its extent (no_depth_wall_tolerance_m), is `reflected`: a mirror that
     returns no depth, which the layout labels wall (a person cannot stand inside a wall); what
-    depth it has is an occluder in front. 0: off (such boxes get `unknown` or the occluder's
-    verdict)."""
+    depth it has is an occluder in front. A wall beyond the sensor's range (the far arm of an
+    L-shaped room, where a person stands beyond the range too) has no fitted plane: `unknown`.
+    0: off (such boxes get `unknown` or the occluder's verdict)."""
+    no_depth_wall_tolerance_m: float = 0.05
+    """How far outside a wall's extent the lines of sight of a box without depth may meet it and
+    still be held by it (no_depth_on_wall_fraction): a mirror's image lies inside the wall around
+    the mirror; a person beyond the sensor's range just past a wall's end (the inner corner of an
+    L-shaped room) does not."""
     max_wall_in_boxes_fraction: float = 0.9
     """A plane of plane_labels with at least this fraction of its inlier pixels inside the frame's
     person boxes (mapped into the depth image at 3 m) is a person's body, not a wall: dropped

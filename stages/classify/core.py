@@ -660,11 +660,13 @@ def surfaces_holding_box(
     """Rows of `surfaces` (planes with extents) that the color box's four corners, seen from the
     color camera, all meet inside the extent polygon grown by tolerance_m: a mirror's image lies
     within the surface that holds the mirror; a person behind a table's front or a sofa's back
-    rises above it, a person beside a wardrobe reaches past its side."""
+    rises above it, a person beside a wardrobe reaches past its side. A corner whose line of sight
+    meets the surface outside the depth camera's view (the color camera sees wider) is not held
+    against the extent (the surface may go on where the depth does not see it); one must be seen."""
     center, directions = registration.color_corner_rays(box)
     held = surfaces_holding(center, directions, surfaces.normals, surfaces.offsets_m, surfaces.has_extent,
                             surfaces.origins_m, surfaces.basis, surfaces.edge_normals, surfaces.edge_offsets,
-                            float(tolerance_m))
+                            float(tolerance_m), registration.box_constants[4:10])
     return np.flatnonzero(held).tolist()
 
 
@@ -764,8 +766,9 @@ def classify_frame(
     `kernel`: the fused numba loop (False: the numpy reference, same results);
     `layout`: the frame's (3, h, w) layout heat maps: a box with little depth of its own
     (cfg.min_support_fraction) whose area is mostly wall without depth return
-    (cfg.no_depth_on_wall_fraction) is on the wall, a mirror that returns no depth: `reflected`,
-    margin, plane and point unknown.
+    (cfg.no_depth_on_wall_fraction), and whose corners' lines of sight all meet one wall plane
+    inside its extent, is on that wall, a mirror that returns no depth: `reflected`, plane that
+    wall, margin and point unknown.
 
     A box with too few valid depth points gets `unknown`; with no wall plane at all every box is
     `unknown` (nothing to be behind: no layout, no judgement)."""
@@ -799,6 +802,7 @@ def classify_frame(
     # a box that is mostly a wall returning no depth (a mirror) and has little depth of its own
     # (none, or an occluder in front) is judged by the layout: on the wall
     on_wall = np.zeros(count, bool)
+    on_wall_row = np.full(count, -1, np.intp)  # the wall (row of walls) that holds the box
     if layout is not None and cfg.no_depth_on_wall_fraction > 0:
         for i in range(count):
             z_m = points[i, 2] if known[i] else NOMINAL_DEPTH_M
@@ -808,8 +812,13 @@ def classify_frame(
             area = window_area(window)
             if known[i] and support[i] >= cfg.min_support_fraction * area:
                 continue
-            fraction = wall_fraction(layout, window, depth_mm, no_depth_only=True)
-            on_wall[i] = fraction >= cfg.no_depth_on_wall_fraction
+            if wall_fraction(layout, window, depth_mm, no_depth_only=True) < cfg.no_depth_on_wall_fraction:
+                continue
+            # the wall must be one the depth sees around the box: a far wall beyond the sensor's
+            # range (the other arm of an L-shaped room) also returns nothing, and has no plane
+            held = surfaces_holding_box(boxes[i], walls, registration, cfg.no_depth_wall_tolerance_m)
+            if held:
+                on_wall[i], on_wall_row[i] = True, held[0]
     points[on_wall] = np.nan
     known &= ~on_wall
     judgement = judge(points[known], walls, cfg, kernel)
@@ -847,6 +856,7 @@ def classify_frame(
                            surfaces, excluded, registration, cfg, kernel)
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
+        plane_index[i] = walls.plane_index[on_wall_row[i]]
     reflected = np.array([v == "reflected" for v in verdict]) & known
     real = np.array([v == "real" for v in verdict])
     normals = np.where(deciding[:, None] >= 0, walls.normals[np.maximum(deciding, 0)], np.nan)

@@ -391,29 +391,43 @@ def mask_pixels_in_windows(mask, windows):  # -> int
 @njit(cache=True, nogil=True)
 def surfaces_holding(
     center, directions, normals, offsets, has_extent, origins, basis, edge_normals, edge_offsets, tolerance_m,
+    depth_k,
 ):  # -> (K,) bool
     """For each of K planes with an extent polygon: whether all rays center + s * directions[c]
-    (s > 0) meet the plane inside the polygon grown by tolerance_m (core.surfaces_holding_box)."""
+    (s > 0) meet the plane inside the polygon grown by tolerance_m (core.surfaces_holding_box).
+    A ray that meets the plane where the depth camera does not see (depth_k: fx, fy, cx, cy,
+    width, height; the point projects outside the depth image) is not held against the extent,
+    which is only what the depth saw; at least one ray must meet it inside."""
     k = normals.shape[0]
     held = np.zeros(k, np.bool_)
+    fx, fy, cx, cy, width, height = depth_k[0], depth_k[1], depth_k[2], depth_k[3], depth_k[4], depth_k[5]
     for j in range(k):
         if not has_extent[j]:
             continue
         ok = True
-        height = normals[j, 0] * center[0] + normals[j, 1] * center[1] + normals[j, 2] * center[2] + offsets[j]
+        seen = 0
+        height_j = normals[j, 0] * center[0] + normals[j, 1] * center[1] + normals[j, 2] * center[2] + offsets[j]
         for c in range(directions.shape[0]):
             along = normals[j, 0] * directions[c, 0] + normals[j, 1] * directions[c, 1] + normals[j, 2] * directions[c, 2]
             if along == 0.0:
                 ok = False
                 break
-            reach = -height / along
+            reach = -height_j / along
             if not (reach > 0.0 and np.isfinite(reach)):
                 ok = False
                 break
-            if not _in_extent(center[0] + reach * directions[c, 0], center[1] + reach * directions[c, 1],
-                              center[2] + reach * directions[c, 2], j, origins, basis, edge_normals, edge_offsets,
-                              tolerance_m):
+            px = center[0] + reach * directions[c, 0]
+            py = center[1] + reach * directions[c, 1]
+            pz = center[2] + reach * directions[c, 2]
+            if pz <= 0.0:
+                continue  # behind the depth camera: unseen
+            u = fx * px / pz + cx
+            v = fy * py / pz + cy
+            if u < 0.0 or u >= width or v < 0.0 or v >= height:
+                continue  # outside the depth image: unseen
+            if not _in_extent(px, py, pz, j, origins, basis, edge_normals, edge_offsets, tolerance_m):
                 ok = False
                 break
-        held[j] = ok
+            seen += 1
+        held[j] = ok and seen > 0
     return held
