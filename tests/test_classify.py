@@ -24,7 +24,7 @@ from stages.classify import (
     reference_point,
 )
 from stages.classify.core import _kernel_point, _numpy_point, clutter_surfaces, surfaces_holding_box, unknown_verdicts
-from stages.classify.kernels import connects_in_front, mask_pixels_in_windows
+from stages.classify.kernels import connects_in_front, framing, mask_pixels_in_windows
 from stages.classify.scenes import (
     Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
 )
@@ -316,6 +316,38 @@ def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> 
     v = verdicts_of(scene)
     assert v.verdict == ("real",) and v.plane_index[0] == 0
     assert verdicts_of(scene, dataclasses.replace(CFG, min_support_fraction=0.0)).verdict == ("reflected",)
+
+
+def framed_region(bottom_bar_m: float, bar_gap: bool = False) -> np.ndarray:
+    """60x60 depth, mm: a region at 3 m (the reflected room, the person's image in it) closed by
+    bars at 2 m, the bottom bar at bottom_bar_m; outside the frame the room at 3 m too. bar_gap: a
+    dropout (no depth) through the bottom bar."""
+    depth = np.full((60, 60), 3000, np.uint16)
+    depth[8:10, 8:53] = depth[8:43, 8:10] = depth[8:43, 51:53] = 2000  # top, left, right bars
+    depth[41:43, 8:53] = int(bottom_bar_m * 1000)
+    if bar_gap:
+        depth[41:43, 30] = 0
+    return depth
+
+
+def frame_walk(depth: np.ndarray, jump_steps: float, plug: bool) -> int:
+    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, 2.97, 2000, 0, True, jump_steps, plug)[0]
+
+
+def test_a_frame_bar_a_few_cm_in_front_of_the_reflection_beside_it_closes_the_region() -> None:
+    # a free-standing mirror's bottom bar stands just in front of the reflected floor inside it:
+    # 5 cm at 3 m, more than one walk step (4 cm), less than two
+    low_contrast = framed_region(bottom_bar_m=2.95)
+    assert frame_walk(low_contrast, jump_steps=1.0, plug=True) == 1
+    assert frame_walk(low_contrast, jump_steps=2.0, plug=True) == 0  # the bar was not a frame
+    assert frame_walk(framed_region(bottom_bar_m=2.98), jump_steps=1.0, plug=True) == 0  # within a step: no bar
+
+
+def test_a_dropout_through_a_frame_bar_does_not_let_the_region_out() -> None:
+    gap = framed_region(bottom_bar_m=2.0, bar_gap=True)
+    assert frame_walk(gap, jump_steps=1.0, plug=True) == 1
+    assert frame_walk(gap, jump_steps=1.0, plug=False) == 0  # out through the dropout, into the room
+    assert frame_walk(framed_region(bottom_bar_m=2.0), jump_steps=1.0, plug=False) == 1
 
 
 NO_BORDER = dataclasses.replace(CFG, framed_picture_border=False)

@@ -132,6 +132,15 @@ class ClassifyConfig:
     """Framed check: pixels without depth belong to the region behind the person (a reflected room
     beyond the sensor's 4.5 m returns nothing, yet lies behind the mirror); the frame is what is
     nearer than the person around both."""
+    framed_plug_no_depth: bool = True
+    """Framed check, with framed_through_no_depth: a pixel without depth that touches something
+    nearer than the frame depth (a dropout in a thin frame bar, the sensor's no-return edge around a
+    person standing in front of the mirror) belongs to what it touches, not to the region: the walk
+    does not slip out of the frame through it."""
+    framed_jump_steps: float = 1.0
+    """Framed check: a frame pixel is nearer than its neighbour in the region by this many walk
+    steps (opening_step_fraction and opening_step_floor_m at that depth). A free-standing mirror's
+    bottom bar stands only a few cm in front of the reflected floor just inside it."""
     clutter_check: bool = True
     """With the planes stage's clutter planes (PlanesConfig.fit_clutter): a person judged real whose
     box lies within an upright clutter surface's extent (wardrobe door, cupboard front) and whose

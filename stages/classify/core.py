@@ -641,7 +641,7 @@ def framed_margin_m(
     status, pixels, nearer, border, sides, frame_z_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, z - cfg.framed_margin_fraction * _behind_margin(z, cfg), max_pixels, open_borders,
-        cfg.framed_through_no_depth,
+        cfg.framed_through_no_depth, cfg.framed_jump_steps, cfg.framed_plug_no_depth,
     )
     if status != 1 or pixels < min_pixels:
         return None

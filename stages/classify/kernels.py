@@ -164,6 +164,22 @@ def connects_in_front(
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _touching_nearer(depth_mm, r, c, frame_z_m):  # -> int
+    """The flat index of a 4-neighbour of (r, c) with depth nearer than frame_z_m (the nearest),
+    -1 if none."""
+    h, w = depth_mm.shape
+    best, best_z = -1, frame_z_m
+    for k in range(4):
+        rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+        cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+        if 0 <= rr < h and 0 <= cc < w:
+            zn = depth_mm[rr, cc] * 1e-3
+            if 0 < zn < best_z:
+                best, best_z = rr * w + cc, zn
+    return best
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _solid(depth_mm, r, c, frame_z_m):  # -> bool
     """Whether the nearer pixel (r, c) belongs to a surface (two of its 4-neighbours are nearer than
     frame_z_m as well: a frame's bar, a wall), not a lone outlier of the sensor's noise."""
@@ -180,7 +196,7 @@ def _solid(depth_mm, r, c, frame_z_m):  # -> bool
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    frame_z_m, max_pixels, open_sides, through_no_depth,
+    frame_z_m, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth,
 ):  # -> (status, pixels, nearer, border, sides, frame_z_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
@@ -189,7 +205,7 @@ def framing(
     which leads everywhere: the walk exceeds max_pixels, or reaches two borders of the image (status
     0 at once). A mirror image is closed in by the mirror's nearer edge (frame, wall, wardrobe door)
     on every side. Returns the number of frame pixels: blocked neighbours nearer than frame_z_m (in
-    front of the person) by more than twice the step, with two 4-neighbours nearer than frame_z_m
+    front of the person) by more than jump_steps steps, with two 4-neighbours nearer than frame_z_m
     themselves (a surface, not a speck of noise); of steps off the image border; a 4-bit mask of the
     region's sides (top, bottom, left, right band of its bounding box) that have a frame pixel, and
     their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit mask of the image
@@ -198,7 +214,10 @@ def framing(
     leave through one border of the `open_sides` mask that the region then reaches.
     With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
     the sensor's range: no return, but behind the mirror), as if infinitely far: from one, any
-    neighbour nearer than frame_z_m is the frame, any other joins; `pixels` counts those with depth."""
+    neighbour nearer than frame_z_m is the frame, any other joins; `pixels` counts those with depth.
+    With `plug_no_depth`, a pixel without depth that touches one nearer than frame_z_m is not
+    walked onto (a dropout in a thin bar, the no-return edge of a person in front), and what it
+    touches counts as frame as if met directly."""
     h, w = depth_mm.shape
     best_r, best_c, best_d = -1, -1, 1 << 30
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
@@ -222,7 +241,7 @@ def framing(
         while 0 <= r < h and 0 <= c < w:
             zp = depth_mm[r, c] * 1e-3
             if zp > 0:
-                if zp < frame_z_m and zp < last - 2.0 * (step_fraction * last + step_floor_m):
+                if zp < frame_z_m and zp < last - jump_steps * (step_fraction * last + step_floor_m):
                     # a jump to a nearer surface (the next pixel on the path nearer too: not noise)
                     rn, cn = r + dr, c + dc
                     zn = depth_mm[rn, cn] * 1e-3 if 0 <= rn < h and 0 <= cn < w else 0.0
@@ -231,6 +250,12 @@ def framing(
                         break
                 else:
                     last = zp
+            elif plug_no_depth and through_no_depth:
+                touched = _touching_nearer(depth_mm, r, c, frame_z_m)
+                if touched >= 0 and depth_mm[touched // w, touched % w] * 1e-3 < last - jump_steps * (
+                        step_fraction * last + step_floor_m):
+                    blocked = True  # a dropout in the frame: the walk stops there too
+                    break
             r += dr
             c += dc
         if not blocked:
@@ -268,11 +293,23 @@ def framing(
             if zn <= 0:
                 if not through_no_depth:
                     continue
+                if plug_no_depth:
+                    touched = _touching_nearer(depth_mm, rr, cc, frame_z_m)
+                    if touched >= 0:
+                        # a pixel without depth against something nearer than frame_z_m (a dropout
+                        # in a thin bar, the edge of a person in front) belongs to what it touches
+                        tr, tc = touched // w, touched % w
+                        zt = depth_mm[tr, tc] * 1e-3
+                        if (z <= 0 or zt < z - jump_steps * step) and _solid(depth_mm, tr, tc, frame_z_m):
+                            near_r[nearer], near_c[nearer] = tr, tc
+                            nearer += 1
+                            near_sum += zt
+                        continue
                 no_depth += 1
             elif (zn < frame_z_m) if z <= 0 else (zn < z - step):
                 # a nearer neighbour blocks the walk; it is frame when it is in front of the person,
                 # a clear jump (from a pixel without depth: any), and part of a surface
-                jump = z <= 0 or zn < z - 2.0 * step
+                jump = z <= 0 or zn < z - jump_steps * step
                 if zn < frame_z_m and jump and _solid(depth_mm, rr, cc, frame_z_m):
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
