@@ -243,6 +243,19 @@ def test_a_wardrobe_mirror_that_returns_no_depth_around_the_door_is_a_reflection
     assert verdicts_of(front, CLUTTER).verdict == ("real",)
 
 
+def test_a_box_without_depth_in_a_wardrobe_door_is_a_reflection() -> None:
+    # a wider mirror in the door: the box holds the mirror alone, which returns nothing (the image
+    # at z 4.8 and the room beyond the sensor's range); the door the depth sees around it holds it
+    door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.3, 0.3), (-0.9, 0.9)))
+    scene = beyond_range(clutter_scene(door, (0.0, 0.1, 4.8)))
+    v = verdicts_of(scene, CLUTTER)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == 1 and np.isnan(v.point_m[0]).all()
+    assert verdicts_of(scene, dataclasses.replace(CLUTTER, no_depth_in_surface=False)).verdict == ("unknown",)
+    # beside the door, not held by it: nothing to say
+    beside = beyond_range(clutter_scene(panel(2.5, (-1.6, -0.6), (-1.0, 1.0)), (0.0, 0.1, 4.8)))
+    assert verdicts_of(beside, CLUTTER).verdict == ("unknown",)
+
+
 def test_a_person_behind_a_counter_rises_above_it_and_is_real() -> None:
     # a 1 m high counter front at z 2 and a person standing behind it: behind the surface, but their
     # box reaches above it, so it does not hold them

@@ -153,8 +153,9 @@ class ClassifyConfig:
     (the door around the mirror) and whose depth-image area mostly returns no depth
     (no_depth_on_wall_fraction), with too few points off the surface, is `reflected` (plane: the
     surface, margin and point null): a mirror in a door showing a room beyond the sensor's range.
-    Tuning seeds 202 / 808: reflections flagged +0.3 / +2.0 points; 101, 505, 606 and real people
-    unchanged."""
+    Likewise a box without any depth of its own (a narrow mirror, the door beside it outside the
+    box) that such a surface holds. Tuning seeds 202 / 808: reflections flagged +0.3 / +2.0 points;
+    101, 505, 606 and real people unchanged (the first half, session 8)."""
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""

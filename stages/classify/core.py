@@ -747,6 +747,32 @@ def _door_without_depth(
     return None
 
 
+def _door_around_no_depth(
+    depth_mm: npt.NDArray[np.uint16], box: npt.NDArray[np.float64], surfaces: WallSet,
+    registration: Registration, cfg: ClassifyConfig,
+) -> int | None:
+    """cfg.no_depth_in_surface for a box without depth of its own: the row of a clutter surface
+    that holds the box (cfg.clutter_extent_tolerance_m) when at least cfg.no_depth_on_wall_fraction
+    of the box's depth window, at the depth where its centre's line of sight meets that surface,
+    returns no depth; else None. A narrow mirror in a wardrobe door, showing a room beyond the
+    sensor's range: the box holds the mirror alone, the door the depth sees around it."""
+    if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0 or len(surfaces) == 0:
+        return None
+    center, directions = registration.color_corner_rays(box)
+    ray = directions.mean(axis=0)  # the box centre's line of sight, depth frame
+    for row in surfaces_holding_box(box, surfaces, registration, cfg.clutter_extent_tolerance_m):
+        normal, offset = surfaces.normals[row], float(surfaces.offsets_m[row])
+        reach = -(offset + float(normal @ center)) / float(normal @ ray)
+        window = registration.depth_box(box, float((center + reach * ray)[2]))
+        area = window_area(window)
+        if window is None or area == 0:
+            continue
+        r0, r1, c0, c1 = window
+        if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) >= cfg.no_depth_on_wall_fraction * area:
+            return row
+    return None
+
+
 def classify_frame(
     depth_mm: npt.NDArray[np.uint16],
     boxes: npt.NDArray[np.floating],
@@ -854,6 +880,10 @@ def classify_frame(
             surfaces = clutter_surfaces(planes, cfg, dropped)
         _judge_in_surfaces(depth_mm, boxes, points, known, verdict, margin_m, plane_index, deciding, planes,
                            surfaces, excluded, registration, cfg, kernel)
+        for i in [i for i in range(count) if verdict[i] == "unknown" and not on_wall[i]]:
+            row = _door_around_no_depth(depth_mm, boxes[i], surfaces, registration, cfg)
+            if row is not None:
+                verdict[i], plane_index[i] = "reflected", surfaces.plane_index[row]
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
         plane_index[i] = walls.plane_index[on_wall_row[i]]
