@@ -443,13 +443,13 @@ def surfaces_holding(
             continue
         ok = True
         seen = 0
-        height_j = normals[j, 0] * center[0] + normals[j, 1] * center[1] + normals[j, 2] * center[2] + offsets[j]
+        center_side = normals[j, 0] * center[0] + normals[j, 1] * center[1] + normals[j, 2] * center[2] + offsets[j]
         for c in range(directions.shape[0]):
             along = normals[j, 0] * directions[c, 0] + normals[j, 1] * directions[c, 1] + normals[j, 2] * directions[c, 2]
             if along == 0.0:
                 ok = False
                 break
-            reach = -height_j / along
+            reach = -center_side / along
             if not (reach > 0.0 and np.isfinite(reach)):
                 ok = False
                 break
