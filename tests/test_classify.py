@@ -26,7 +26,8 @@ from stages.classify import (
 from stages.classify.core import _kernel_point, _numpy_point, clutter_surfaces, surfaces_holding_box, unknown_verdicts
 from stages.classify.kernels import connects_in_front, framing, mask_pixels_in_windows
 from stages.classify.scenes import (
-    Quad, Scene, build_scene, color_box, cuboid, mirror_room, render, wall_x, wall_z,
+    PERSON_SIZE_M, Quad, Scene, build_scene, color_box, cuboid, cuboid_corners, mirror_room, plane_of, render, wall_x,
+    wall_z,
 )
 
 CFG = ClassifyConfig()
@@ -344,7 +345,10 @@ def framed_region(bottom_bar_m: float, bar_gap: bool = False) -> np.ndarray:
 
 
 def frame_walk(depth: np.ndarray, jump_steps: float, plug: bool) -> int:
-    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, 2.97, 2000, 0, True, jump_steps, plug)[0]
+    rays = np.zeros((*depth.shape, 3), np.float32)
+    rays[..., 2] = 1.0
+    front = np.array([0.0, 0.0, -1.0, 2.97, 0.0])  # in front of the person: nearer than 2.97 m
+    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug)[0]
 
 
 def test_a_frame_bar_a_few_cm_in_front_of_the_reflection_beside_it_closes_the_region() -> None:
@@ -372,8 +376,53 @@ def test_a_mirror_cut_off_by_the_side_of_the_picture_is_closed_by_the_border() -
     scene = framed_mirror_scene(with_frame=True, hole_x_m=0.35, center_m=(1.6, 0.0))
     v = verdicts_of(scene)
     assert v.verdict == ("reflected",) and v.plane_index[0] == -1
-    assert v.margin_m[0] == pytest.approx(2.5 - 3.85, abs=0.1)
+    # the frame in front of the person's upright plane facing the camera, which, the person seen off
+    # to the side, lies deeper than 3.85 m at the frame's pixels
+    assert -1.65 < v.margin_m[0] < 2.5 - 3.85
     assert verdicts_of(scene, NO_BORDER).verdict == ("real",)
+
+
+def pitched(quad: Quad, down_deg: float) -> Quad:
+    """`quad`, given in a level camera's frame (y down), as a camera pitched down by down_deg sees it."""
+    t = np.radians(down_deg)
+    to_camera = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
+    return Quad(tuple(to_camera @ quad.center_m), tuple(to_camera @ quad.u_axis), tuple(to_camera @ quad.v_axis),
+                quad.half_u_m, quad.half_v_m, quad.label)
+
+
+def pitched_mirror_scene(down_deg: float) -> Scene:
+    """A camera 1.8 m above the floor pitched down by down_deg; a free-standing mirror 2.5 m ahead (a
+    0.6 x 1.2 m glass in a 5 cm frame, its bottom 0.55 m above the floor) and the image of a person
+    standing 0.25 m behind the glass; the room behind: a wall at 6 m, the floor."""
+    x, y0, y1, e = 0.3, -0.05, 1.15, 0.05  # the glass' half width, its top and bottom (y down), the bar
+    level = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.8)), floor_y(1.8, (-4.0, 4.0), (0.5, 6.0)),
+             wall_z(2.5, (-x - e, x + e), (y0 - e, y0), "other"), wall_z(2.5, (-x - e, x + e), (y1, y1 + e), "other"),
+             wall_z(2.5, (-x - e, -x), (y0, y1), "other"), wall_z(2.5, (x, x + e), (y0, y1), "other")]
+    person = cuboid((0.0, 0.95, 2.9), PERSON_SIZE_M, "other")  # standing on the floor, its face at 2.75
+    quads = [pitched(q, down_deg) for q in level + person]
+    depth = Intrinsics.kinect2_depth()
+    color, color_from_depth = Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth()
+    depth_mm, index = render(quads, depth)
+    planes = tuple(plane_of(quads, group, depth_mm, index, depth) for group in ([0], [1]))
+    t = np.radians(down_deg)
+    to_camera = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
+    corners = cuboid_corners((0.0, 0.95, 2.9), PERSON_SIZE_M) @ to_camera.T
+    boxes = color_box(corners, color, color_from_depth)[None]
+    return Scene(depth_mm, planes, boxes, depth, color, color_from_depth)
+
+
+def test_a_mirror_seen_from_a_camera_pitched_down_is_closed_by_its_bottom_bar() -> None:
+    # pitched down 30 degrees, the bottom bar lies deeper in the picture than the person's image
+    # just behind the glass: only the upright plane through the person puts it in front of them
+    scene = pitched_mirror_scene(30.0)
+    assert [p.label for p in scene.planes] == ["wall", "floor"]
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    bar_z_m = 2.5 * np.cos(np.radians(30.0)) + 1.2 * np.sin(np.radians(30.0))
+    assert bar_z_m > v.point_m[0, 2]  # deeper than the person's point, yet in front of them
+    level_depth = dataclasses.replace(CFG, framed_upright_plane=False)
+    assert verdicts_of(scene, level_depth).verdict == ("real",)
+    assert verdicts_of(pitched_mirror_scene(0.0), level_depth).verdict == ("reflected",)  # a level camera
 
 
 def test_a_mirror_cut_off_by_the_top_of_the_picture_is_closed_by_the_border() -> None:

@@ -137,6 +137,15 @@ class ClassifyConfig:
     nearer than the frame depth (a dropout in a thin frame bar, the sensor's no-return edge around a
     person standing in front of the mirror) belongs to what it touches, not to the region: the walk
     does not slip out of the frame through it."""
+    framed_upright_plane: bool = True
+    """Framed check: "in front of the person" is judged against the upright plane through the
+    person's point that faces the camera (the room's up from the floor plane), not against one depth:
+    on a camera tilted down, an upright frame's bottom bar lies deeper than its top, as deep as the
+    reflection when the person stands close to the mirror. Tuning 1313 94.3 -> 95.4 %, 606 91.4 ->
+    91.8, 808 95.2 -> 95.6, 909 88.6 -> 89.1, 101 / 202 / 505 unchanged; precision up on five, recall
+    unchanged but 101 (-0.001); real people flagged +13 detections over the seven sets, 9 of them
+    boxes of a reflection that the matching gives the real person in front of it
+    (docs/classify_e2e.md, session 10)."""
     framed_jump_steps: float = 1.0
     """Framed check: a frame pixel is nearer than its neighbour in the region by this many walk
     steps (opening_step_fraction and opening_step_floor_m at that depth). A free-standing mirror's

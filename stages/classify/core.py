@@ -626,21 +626,32 @@ def framed_margin_m(
     registration: Registration,
     cfg: ClassifyConfig,
     min_pixels: int = 1,
+    up: npt.NDArray[np.float64] | None = None,
 ) -> float | None:
-    """cfg.framed_check for one reference point: the frame's mean depth minus the person's when the
-    region behind them is closed in on all four sides by a nearer surface that stands in front of
-    them by more than cfg.framed_margin_fraction of the behind-the-wall margin; None otherwise. A
-    region under `min_pixels` (the person's own minimal support: a speck of a body cut out by nearer
-    furniture) is no mirror."""
+    """cfg.framed_check for one reference point: how far the frame stands in front of the person
+    (its mean depth less that of the person's plane at its pixels; negative) when the region behind
+    them is closed in on all four sides by a nearer surface that stands in front of them by more
+    than cfg.framed_margin_fraction of the behind-the-wall margin; None otherwise. The person's plane
+    (cfg.framed_upright_plane, given the room's `up`): upright through the point, facing the camera,
+    so a frame's bottom bar, deeper than its top on a tilted camera, is judged where it stands; else
+    the plane of constant depth. A region under `min_pixels` (the person's own minimal support: a
+    speck of a body cut out by nearer furniture) is no mirror."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
     z = float(point_m[2])
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
     open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
-    status, pixels, nearer, border, sides, frame_z_m, edges = framing(
+    front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
+    if cfg.framed_upright_plane and up is not None:
+        toward = -point_m + float(point_m @ up) * up  # horizontal, from the point toward the camera
+        length = math.sqrt(float(toward @ toward))
+        if length > 1e-6:
+            normal = toward / length
+            front[:4] = (*normal, -float(normal @ point_m))
+    status, pixels, nearer, border, sides, frame_ahead_m, edges = framing(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
-        cfg.opening_step_floor_m, z - cfg.framed_margin_fraction * _behind_margin(z, cfg), max_pixels, open_borders,
+        cfg.opening_step_floor_m, registration.rays, front, max_pixels, open_borders,
         cfg.framed_through_no_depth, cfg.framed_jump_steps, cfg.framed_plug_no_depth,
     )
     if status != 1 or pixels < min_pixels:
@@ -651,7 +662,7 @@ def framed_margin_m(
         closed = (sides | edges) == 0b1111
     if not closed:
         return None
-    return float(frame_z_m) - z
+    return float(frame_ahead_m)
 
 
 def surfaces_holding_box(
@@ -868,11 +879,12 @@ def classify_frame(
             ):
                 verdict[i] = "real"
     if cfg.framed_check and cfg.rule == "extent":
+        up = up_direction(planes)
         for i in np.nonzero(known)[0]:
             if verdict[i] == "real":
                 area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
-                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels)
+                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
     if cfg.clutter_check and cfg.rule == "extent":

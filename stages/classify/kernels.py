@@ -164,31 +164,44 @@ def connects_in_front(
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _touching_nearer(depth_mm, r, c, frame_z_m):  # -> int
-    """The flat index of a 4-neighbour of (r, c) with depth nearer than frame_z_m (the nearest),
-    -1 if none."""
+def _front_z(rays, front, r, c):  # -> float
+    """How near a depth reading at pixel (r, c) must be to stand in front of the person: the depth
+    there of the upright plane through the person's point that faces the camera (front[:4]: its
+    normal and offset, n . X + d = 0), less front[4], the margin. A frame on a tilted camera's
+    picture lies deeper at the bottom than at the top; this plane follows it. 0 (nothing is in
+    front) where the line of sight runs away from the plane."""
+    along = front[0] * rays[r, c, 0] + front[1] * rays[r, c, 1] + front[2] * rays[r, c, 2]
+    if along > -1e-6:
+        return 0.0
+    return -front[3] / along - front[4]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _touching_nearer(depth_mm, rays, front, r, c):  # -> int
+    """The flat index of a 4-neighbour of (r, c) with depth in front of the person (_front_z; the
+    nearest), -1 if none."""
     h, w = depth_mm.shape
-    best, best_z = -1, frame_z_m
+    best, best_z = -1, np.inf
     for k in range(4):
         rr = r + (1 if k == 0 else -1 if k == 1 else 0)
         cc = c + (1 if k == 2 else -1 if k == 3 else 0)
         if 0 <= rr < h and 0 <= cc < w:
             zn = depth_mm[rr, cc] * 1e-3
-            if 0 < zn < best_z:
+            if 0 < zn < _front_z(rays, front, rr, cc) and zn < best_z:
                 best, best_z = rr * w + cc, zn
     return best
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _solid(depth_mm, r, c, frame_z_m):  # -> bool
-    """Whether the nearer pixel (r, c) belongs to a surface (two of its 4-neighbours are nearer than
-    frame_z_m as well: a frame's bar, a wall), not a lone outlier of the sensor's noise."""
+def _solid(depth_mm, rays, front, r, c):  # -> bool
+    """Whether the nearer pixel (r, c) belongs to a surface (two of its 4-neighbours in front of the
+    person as well: a frame's bar, a wall), not a lone outlier of the sensor's noise."""
     h, w = depth_mm.shape
     count = 0
     for k in range(4):
         rr = r + (1 if k == 0 else -1 if k == 1 else 0)
         cc = c + (1 if k == 2 else -1 if k == 3 else 0)
-        if 0 <= rr < h and 0 <= cc < w and 0 < depth_mm[rr, cc] * 1e-3 < frame_z_m:
+        if 0 <= rr < h and 0 <= cc < w and 0 < depth_mm[rr, cc] * 1e-3 < _front_z(rays, front, rr, cc):
             count += 1
     return count >= 2
 
@@ -196,26 +209,28 @@ def _solid(depth_mm, r, c, frame_z_m):  # -> bool
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    frame_z_m, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth,
-):  # -> (status, pixels, nearer, border, sides, frame_z_m, edges): status 1 bounded, 0 not (too big), -1 no seed
+    rays, front, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth,
+):  # -> (status, pixels, nearer, border, sides, frame_ahead_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
     step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
     nearer by more than the step, nor onto one without depth. A real person's background is the room,
     which leads everywhere: the walk exceeds max_pixels, or reaches two borders of the image (status
     0 at once). A mirror image is closed in by the mirror's nearer edge (frame, wall, wardrobe door)
-    on every side. Returns the number of frame pixels: blocked neighbours nearer than frame_z_m (in
-    front of the person) by more than jump_steps steps, with two 4-neighbours nearer than frame_z_m
+    on every side. A reading is in front of the person when it is nearer than _front_z: the upright
+    plane through the person's point facing the camera (`front`; `rays`, the depth rays (H, W, 3),
+    z = 1), less a margin. Returns the number of frame pixels: blocked neighbours in front of the
+    person, nearer than the region by more than jump_steps steps, with two 4-neighbours in front
     themselves (a surface, not a speck of noise); of steps off the image border; a 4-bit mask of the
     region's sides (top, bottom, left, right band of its bounding box) that have a frame pixel, and
-    their mean depth; `pixels` is the size of the region walked; `edges` the 4-bit mask of the image
+    their mean depth less that of the person's plane there (negative: in front); `pixels` is the size of the region walked; `edges` the 4-bit mask of the image
     borders (top, bottom, left, right) the region reaches. Before the walk, eight straight paths from
-    the seed (rows, columns, diagonals) must each meet a jump to a surface nearer than frame_z_m, or
+    the seed (rows, columns, diagonals) must each meet a jump to a surface in front of the person, or
     leave through one border of the `open_sides` mask that the region then reaches.
     With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
     the sensor's range: no return, but behind the mirror), as if infinitely far: from one, any
-    neighbour nearer than frame_z_m is the frame, any other joins; `pixels` counts those with depth.
-    With `plug_no_depth`, a pixel without depth that touches one nearer than frame_z_m is not
+    neighbour in front of the person is the frame, any other joins; `pixels` counts those with depth.
+    With `plug_no_depth`, a pixel without depth that touches one in front of the person is not
     walked onto (a dropout in a thin bar, the no-return edge of a person in front), and what it
     touches counts as frame as if met directly."""
     h, w = depth_mm.shape
@@ -241,17 +256,17 @@ def framing(
         while 0 <= r < h and 0 <= c < w:
             zp = depth_mm[r, c] * 1e-3
             if zp > 0:
-                if zp < frame_z_m and zp < last - jump_steps * (step_fraction * last + step_floor_m):
+                if zp < _front_z(rays, front, r, c) and zp < last - jump_steps * (step_fraction * last + step_floor_m):
                     # a jump to a nearer surface (the next pixel on the path nearer too: not noise)
                     rn, cn = r + dr, c + dc
                     zn = depth_mm[rn, cn] * 1e-3 if 0 <= rn < h and 0 <= cn < w else 0.0
-                    if zn <= 0 or zn < frame_z_m:
+                    if zn <= 0 or zn < _front_z(rays, front, rn, cn):
                         blocked = True
                         break
                 else:
                     last = zp
             elif plug_no_depth and through_no_depth:
-                touched = _touching_nearer(depth_mm, r, c, frame_z_m)
+                touched = _touching_nearer(depth_mm, rays, front, r, c)
                 if touched >= 0 and depth_mm[touched // w, touched % w] * 1e-3 < last - jump_steps * (
                         step_fraction * last + step_floor_m):
                     blocked = True  # a dropout in the frame: the walk stops there too
@@ -294,26 +309,26 @@ def framing(
                 if not through_no_depth:
                     continue
                 if plug_no_depth:
-                    touched = _touching_nearer(depth_mm, rr, cc, frame_z_m)
+                    touched = _touching_nearer(depth_mm, rays, front, rr, cc)
                     if touched >= 0:
-                        # a pixel without depth against something nearer than frame_z_m (a dropout
+                        # a pixel without depth against something in front of the person (a dropout
                         # in a thin bar, the edge of a person in front) belongs to what it touches
                         tr, tc = touched // w, touched % w
                         zt = depth_mm[tr, tc] * 1e-3
-                        if (z <= 0 or zt < z - jump_steps * step) and _solid(depth_mm, tr, tc, frame_z_m):
+                        if (z <= 0 or zt < z - jump_steps * step) and _solid(depth_mm, rays, front, tr, tc):
                             near_r[nearer], near_c[nearer] = tr, tc
                             nearer += 1
-                            near_sum += zt
+                            near_sum += zt - _front_z(rays, front, tr, tc) - front[4]
                         continue
                 no_depth += 1
-            elif (zn < frame_z_m) if z <= 0 else (zn < z - step):
+            elif (zn < _front_z(rays, front, rr, cc)) if z <= 0 else (zn < z - step):
                 # a nearer neighbour blocks the walk; it is frame when it is in front of the person,
                 # a clear jump (from a pixel without depth: any), and part of a surface
                 jump = z <= 0 or zn < z - jump_steps * step
-                if zn < frame_z_m and jump and _solid(depth_mm, rr, cc, frame_z_m):
+                if zn < _front_z(rays, front, rr, cc) and jump and _solid(depth_mm, rays, front, rr, cc):
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
-                    near_sum += zn
+                    near_sum += zn - _front_z(rays, front, rr, cc) - front[4]
                 continue
             visited[rr, cc] = True
             if tail >= max_pixels:
