@@ -197,9 +197,17 @@ def _confusion_line(conf: dict) -> str:
     return (
         f"Filter at score >= {conf['min_score']}: flags {_pct(h['reflections_flagged'], False)} of "
         f"{h['reflections']} detections of reflections, wrongly flags {_pct(h['real_flagged'], False)} of "
-        f"{h['real']} detections of real people; {_pct(h['unknown_share'], False)} of {h['detections']} "
+        f"{h['real']} detections of real people{_reflection_boxes_part(h)}; {_pct(h['unknown_share'], False)} of {h['detections']} "
         f"detections unknown{_from_track_part(h)}; {_pct(h['pairing_rate'], False)} of reflections paired."
     )
+
+
+def _reflection_boxes_part(headline: dict) -> str:
+    """' (K of them boxes of a reflection ...)' when some flagged real people's boxes overlap a
+    reflection's box more than the person's."""
+    count = headline.get("real_flagged_reflection_boxes", 0)
+    return "" if not count else (f" ({count} of them overlap a reflection's box more than the person's: "
+                                 "the detector's box of the reflection, which the matching gave the real person)")
 
 
 def _from_track_part(headline: dict) -> str:
@@ -304,6 +312,13 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
     real_flagged = table["real"]["reflected"] + table["duplicate"]["reflected"]
     unknown = sum(row["unknown"] for row in table.values())
     paired = d.filter((pl.col("truth") == "reflection") & (pl.col("pair") >= 0)).height
+    # a real person's match whose box overlaps a reflection's more: the detector's box of the
+    # reflection, which the protocol (reflections are no truth objects) gives the real person
+    reflection_boxes = (
+        d.filter(pl.col("truth").is_in(["real", "duplicate"]) & (pl.col(column) == "reflected")
+                 & (pl.col("best_reflection_iou") > pl.col("best_real_iou"))).height
+        if {"best_reflection_iou", "best_real_iou"} <= set(d.columns) else 0
+    )
     flagged = d.filter(pl.col(column) == "reflected")
     return {
         "column": column,
@@ -315,6 +330,7 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
             "reflections_flagged": share(table["reflection"]["reflected"], refl),
             "real": real,
             "real_flagged": share(real_flagged, real),
+            "real_flagged_reflection_boxes": reflection_boxes,
             "unknown_share": share(unknown, d.height),
             "pairing_rate": share(paired, refl),
             "flagged_paired": share(flagged.filter(pl.col("pair") >= 0).height, flagged.height),
@@ -376,6 +392,7 @@ def _failures(d: pl.DataFrame, persons: pl.DataFrame, results_dir: Path, cfg: Ev
         .then(pl.col("best_reflection_iou"))
         .otherwise(pl.col("best_real_iou"))
         .alias("iou"),
+        pl.col("best_reflection_iou").cast(pl.Float32).alias("reflection_iou"),
         rrd.alias("rrd"),
         pl.col("recording").is_in(sorted(existing)).alias("rrd_exists"),
         (pl.lit("rerun ") + rrd).alias("open_command"),
@@ -385,7 +402,8 @@ def _failures(d: pl.DataFrame, persons: pl.DataFrame, results_dir: Path, cfg: Ev
     columns = [
         "failure", "household", "recording", "frame", "stamp_ns", "detection", "score", "truth", "verdict",
         "verdict_infinite", "margin_m", "plane", "pair", "track", "x0", "y0", "x1", "y1", "person_id",
-        "visible_fraction", "behind_door", "pose", "mirror_id", "mirror_kind", "iou", "rrd", "rrd_exists", "open_command", "timeline", "time",
+        "visible_fraction", "behind_door", "pose", "mirror_id", "mirror_kind", "iou", "reflection_iou", "rrd",
+        "rrd_exists", "open_command", "timeline", "time",
     ]
     return f.select(columns).with_columns(pl.col("iou").cast(pl.Float32)).sort(
         ["household", "recording", "frame", "detection"]

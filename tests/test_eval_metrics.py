@@ -158,3 +158,27 @@ def test_headline_counts_verdicts_carried_along_tracks_when_the_results_mark_the
     older = _confusion(d.drop("verdict_from_track"), "verdict", 0.5)  # results written before the column
     assert math.isnan(older["headline"]["from_track_share"])
     assert "carried" not in _confusion_line(older)
+
+
+def test_headline_counts_flagged_real_people_whose_box_is_a_reflections() -> None:
+    import polars as pl
+
+    from eval.report import _confusion, _confusion_line
+
+    # a real person close in front of a mirror: the higher-scoring box is the reflection's (IoU 0.85
+    # with it, 0.65 with the person), and the matching gave it the person
+    d = pl.DataFrame({
+        "score": [0.9, 0.8, 0.9],
+        "truth": ["real", "real", "real"],
+        "verdict": ["reflected", "reflected", "real"],
+        "pair": [-1, -1, -1],
+        "best_real_iou": [0.65, 0.9, 0.95],
+        "best_reflection_iou": [0.85, 0.2, 0.0],
+    })
+    conf = _confusion(d, "verdict", 0.5)
+    assert conf["headline"]["real_flagged"] == pytest.approx(2 / 3)
+    assert conf["headline"]["real_flagged_reflection_boxes"] == 1
+    assert "(1 of them overlap a reflection's box more than the person's" in _confusion_line(conf)
+    plain = _confusion(d.drop("best_reflection_iou"), "verdict", 0.5)  # a table without the IoUs
+    assert plain["headline"]["real_flagged_reflection_boxes"] == 0
+    assert "overlap" not in _confusion_line(plain)
