@@ -196,7 +196,7 @@ def _confusion_line(conf: dict) -> str:
     h = conf["headline"]
     return (
         f"Filter at score >= {conf['min_score']}: flags {_pct(h['reflections_flagged'], False)} of "
-        f"{h['reflections']} detections of reflections, wrongly flags {_pct(h['real_flagged'], False)} of "
+        f"{h['reflections']} detections of reflections{_person_boxes_part(h)}, wrongly flags {_pct(h['real_flagged'], False)} of "
         f"{h['real']} detections of real people{_reflection_boxes_part(h)}; {_pct(h['unknown_share'], False)} of {h['detections']} "
         f"detections unknown{_from_track_part(h)}; {_pct(h['pairing_rate'], False)} of reflections paired."
     )
@@ -208,6 +208,13 @@ def _reflection_boxes_part(headline: dict) -> str:
     count = headline.get("real_flagged_reflection_boxes", 0)
     return "" if not count else (f" ({count} of them overlap a reflection's box more than the person's: "
                                  "the detector's box of the reflection, which the matching gave the real person)")
+
+
+def _person_boxes_part(headline: dict) -> str:
+    """' (K of them ...)' when some reflections kept are boxes that overlap a real person's more."""
+    count = headline.get("reflections_kept_person_boxes", 0)
+    return "" if not count else (f" ({count} of the reflections kept overlap a real person's box more than the "
+                                 "reflection's: the person's own box, left to the reflection by the matching)")
 
 
 def _from_track_part(headline: dict) -> str:
@@ -312,13 +319,17 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
     real_flagged = table["real"]["reflected"] + table["duplicate"]["reflected"]
     unknown = sum(row["unknown"] for row in table.values())
     paired = d.filter((pl.col("truth") == "reflection") & (pl.col("pair") >= 0)).height
-    # a real person's match whose box overlaps a reflection's more: the detector's box of the
-    # reflection, which the protocol (reflections are no truth objects) gives the real person
-    reflection_boxes = (
-        d.filter(pl.col("truth").is_in(["real", "duplicate"]) & (pl.col(column) == "reflected")
-                 & (pl.col("best_reflection_iou") > pl.col("best_real_iou"))).height
-        if {"best_reflection_iou", "best_real_iou"} <= set(d.columns) else 0
-    )
+    # a real person close in front of a mirror, their reflection's box overlapping theirs: the
+    # higher-scoring box takes the person (reflections are no truth objects). A flagged "real person"
+    # whose box overlaps the reflection's more is the reflection's box; a kept "reflection" whose box
+    # overlaps the person's more is the person's own, left to the reflection's truth.
+    swapped_real, swapped_reflection = 0, 0
+    if {"best_reflection_iou", "best_real_iou"} <= set(d.columns):
+        more_reflection = pl.col("best_reflection_iou") > pl.col("best_real_iou")
+        swapped_real = d.filter(pl.col("truth").is_in(["real", "duplicate"]) & (pl.col(column) == "reflected")
+                                & more_reflection).height
+        swapped_reflection = d.filter((pl.col("truth") == "reflection") & (pl.col(column) == "real")
+                                      & (pl.col("best_real_iou") >= IOU_THRESHOLD) & ~more_reflection).height
     flagged = d.filter(pl.col(column) == "reflected")
     return {
         "column": column,
@@ -330,7 +341,8 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
             "reflections_flagged": share(table["reflection"]["reflected"], refl),
             "real": real,
             "real_flagged": share(real_flagged, real),
-            "real_flagged_reflection_boxes": reflection_boxes,
+            "real_flagged_reflection_boxes": swapped_real,
+            "reflections_kept_person_boxes": swapped_reflection,
             "unknown_share": share(unknown, d.height),
             "pairing_rate": share(paired, refl),
             "flagged_paired": share(flagged.filter(pl.col("pair") >= 0).height, flagged.height),

@@ -166,19 +166,25 @@ def test_headline_counts_flagged_real_people_whose_box_is_a_reflections() -> Non
     from eval.report import _confusion, _confusion_line
 
     # a real person close in front of a mirror: the higher-scoring box is the reflection's (IoU 0.85
-    # with it, 0.65 with the person), and the matching gave it the person
+    # with it, 0.65 with the person), and the matching gave it the person; the person's own box
+    # (IoU 0.9 with them, 0.6 with the reflection) was left to the reflection, and kept
     d = pl.DataFrame({
-        "score": [0.9, 0.8, 0.9],
-        "truth": ["real", "real", "real"],
-        "verdict": ["reflected", "reflected", "real"],
-        "pair": [-1, -1, -1],
-        "best_real_iou": [0.65, 0.9, 0.95],
-        "best_reflection_iou": [0.85, 0.2, 0.0],
+        "score": [0.9, 0.8, 0.9, 0.7, 0.8],
+        "truth": ["real", "real", "real", "reflection", "reflection"],
+        "verdict": ["reflected", "reflected", "real", "real", "real"],
+        "pair": [-1, -1, -1, -1, -1],
+        "best_real_iou": [0.65, 0.9, 0.95, 0.9, 0.3],
+        "best_reflection_iou": [0.85, 0.2, 0.0, 0.6, 0.9],
     })
     conf = _confusion(d, "verdict", 0.5)
     assert conf["headline"]["real_flagged"] == pytest.approx(2 / 3)
     assert conf["headline"]["real_flagged_reflection_boxes"] == 1
-    assert "(1 of them overlap a reflection's box more than the person's" in _confusion_line(conf)
+    assert conf["headline"]["reflections_flagged"] == 0.0
+    assert conf["headline"]["reflections_kept_person_boxes"] == 1  # not the last: a real kept reflection
+    line = _confusion_line(conf)
+    assert "(1 of them overlap a reflection's box more than the person's" in line
+    assert "(1 of the reflections kept overlap a real person's box more than the reflection's" in line
     plain = _confusion(d.drop("best_reflection_iou"), "verdict", 0.5)  # a table without the IoUs
     assert plain["headline"]["real_flagged_reflection_boxes"] == 0
+    assert plain["headline"]["reflections_kept_person_boxes"] == 0
     assert "overlap" not in _confusion_line(plain)
