@@ -196,14 +196,15 @@ def _confusion_line(conf: dict) -> str:
     h = conf["headline"]
     return (
         f"Filter at score >= {conf['min_score']}: flags {_pct(h['reflections_flagged'], False)} of "
-        f"{h['reflections']} detections of reflections{_person_boxes_part(h)}, wrongly flags {_pct(h['real_flagged'], False)} of "
-        f"{h['real']} detections of real people{_reflection_boxes_part(h)}; {_pct(h['unknown_share'], False)} of {h['detections']} "
+        f"{h['reflections']} detections of reflections{_person_boxes_part(h)}, "
+        f"wrongly flags {_pct(h['real_flagged'], False)} of {h['real']} detections of real people"
+        f"{_reflection_boxes_part(h)}; {_pct(h['unknown_share'], False)} of {h['detections']} "
         f"detections unknown{_from_track_part(h)}; {_pct(h['pairing_rate'], False)} of reflections paired."
     )
 
 
 def _reflection_boxes_part(headline: dict) -> str:
-    """' (K of them boxes of a reflection ...)' when some flagged real people's boxes overlap a
+    """' (K of them overlap a reflection's box ...)' when some flagged real people's boxes overlap a
     reflection's box more than the person's."""
     count = headline.get("real_flagged_reflection_boxes", 0)
     return "" if not count else (f" ({count} of them overlap a reflection's box more than the person's: "

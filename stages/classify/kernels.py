@@ -223,8 +223,9 @@ def framing(
     person, nearer than the region by more than jump_steps steps, with two 4-neighbours in front
     themselves (a surface, not a speck of noise); of steps off the image border; a 4-bit mask of the
     region's sides (top, bottom, left, right band of its bounding box) that have a frame pixel, and
-    their mean depth less that of the person's plane there (negative: in front); `pixels` is the size of the region walked; `edges` the 4-bit mask of the image
-    borders (top, bottom, left, right) the region reaches. Before the walk, eight straight paths from
+    their mean depth less that of the person's plane there (negative: in front); `pixels` is the
+    size of the region walked; `edges` the 4-bit mask of the image borders (top, bottom, left,
+    right) the region reaches. Before the walk, eight straight paths from
     the seed (rows, columns, diagonals) must each meet a jump to a surface in front of the person, or
     leave through one border of the `open_sides` mask that the region then reaches.
     With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
@@ -256,7 +257,8 @@ def framing(
         while 0 <= r < h and 0 <= c < w:
             zp = depth_mm[r, c] * 1e-3
             if zp > 0:
-                if zp < _front_z(rays, front, r, c) and zp < last - jump_steps * (step_fraction * last + step_floor_m):
+                if zp < _front_z(rays, front, r, c) and zp < last - jump_steps * (
+                        step_fraction * last + step_floor_m):
                     # a jump to a nearer surface (the next pixel on the path nearer too: not noise)
                     rn, cn = r + dr, c + dc
                     zn = depth_mm[rn, cn] * 1e-3 if 0 <= rn < h and 0 <= cn < w else 0.0
