@@ -382,10 +382,15 @@ def test_a_mirror_cut_off_by_the_side_of_the_picture_is_closed_by_the_border() -
     assert verdicts_of(scene, NO_BORDER).verdict == ("real",)
 
 
-def pitched(quad: Quad, down_deg: float) -> Quad:
-    """`quad`, given in a level camera's frame (y down), as a camera pitched down by down_deg sees it."""
+def pitch(down_deg: float) -> np.ndarray:
+    """The rotation from a level camera's frame (y down) to that of a camera pitched down by down_deg."""
     t = np.radians(down_deg)
-    to_camera = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
+    return np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
+
+
+def pitched(quad: Quad, down_deg: float) -> Quad:
+    """`quad`, given in a level camera's frame, as a camera pitched down by down_deg sees it."""
+    to_camera = pitch(down_deg)
     return Quad(tuple(to_camera @ quad.center_m), tuple(to_camera @ quad.u_axis), tuple(to_camera @ quad.v_axis),
                 quad.half_u_m, quad.half_v_m, quad.label)
 
@@ -404,9 +409,7 @@ def pitched_mirror_scene(down_deg: float) -> Scene:
     color, color_from_depth = Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth()
     depth_mm, index = render(quads, depth)
     planes = tuple(plane_of(quads, group, depth_mm, index, depth) for group in ([0], [1]))
-    t = np.radians(down_deg)
-    to_camera = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
-    corners = cuboid_corners((0.0, 0.95, 2.9), PERSON_SIZE_M) @ to_camera.T
+    corners = cuboid_corners((0.0, 0.95, 2.9), PERSON_SIZE_M) @ pitch(down_deg).T
     boxes = color_box(corners, color, color_from_depth)[None]
     return Scene(depth_mm, planes, boxes, depth, color, color_from_depth)
 
