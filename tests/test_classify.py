@@ -594,6 +594,40 @@ def test_the_kernel_and_numpy_pass_a_bar_alike_and_not_at_the_side_of_the_pictur
             assert fast[2] == pytest.approx(1.3, abs=0.01)
 
 
+def test_a_plane_leaves_out_only_the_points_within_its_extent() -> None:
+    # a wall at z 3 seen from x -1.0 to -0.2 (its fitted extent); a surface 5 cm behind its line
+    # at x 0.8..1.2, past the extent by more than the tolerance (a reflection behind a wardrobe door
+    # near the wall's line, a person in line with a wall that has ended): not the wall's, in the
+    # kernel and in numpy; along the infinite plane (the old band test) it vanishes
+    k = Intrinsics.kinect2_depth()
+    registration = registration_for(k, k, Transform.identity())
+    depth = np.zeros((k.height, k.width), np.uint16)
+    z_m = 3.05
+    c0, c1 = (int(k.fx * x / z_m + k.cx) for x in (0.8, 1.2))
+    depth[150:250, c0:c1] = int(z_m * 1000)
+    extent = np.array([[-1.0, -1.0, 3.0], [-0.2, -1.0, 3.0], [-0.2, 1.0, 3.0], [-1.0, 1.0, 3.0]])
+    wall = Plane("wall", np.array([0.0, 0.0, -1.0]), 3.0, extent.mean(axis=0), 5000, 0.005,
+                 np.zeros(depth.shape, bool), extent)
+    box = np.array([c0 - 0.5, 149.5, c1 - 0.5, 249.5])
+    infinite = dataclasses.replace(CFG, plane_band_in_extent=False)
+    for cfg, kept in ((CFG, True), (infinite, False)):
+        walls = WallSet.from_planes((wall,), cfg)
+        fast, _ = _kernel_point(depth, box, None, walls, registration, cfg)
+        slow, _ = _numpy_point(depth, box, None, walls, registration, cfg)
+        np.testing.assert_allclose(fast, slow, atol=1e-5)
+        if kept:
+            assert fast[2] == pytest.approx(z_m, abs=0.01)
+        else:
+            assert np.isnan(fast).all()
+    # inside the extent the band still takes the wall's own unmasked pixels
+    c0, c1 = (int(k.fx * x / z_m + k.cx) for x in (-0.8, -0.4))
+    depth[:] = 0
+    depth[150:250, c0:c1] = int(z_m * 1000)
+    fast, _ = _kernel_point(depth, np.array([c0 - 0.5, 149.5, c1 - 0.5, 249.5]), None,
+                            WallSet.from_planes((wall,), CFG), registration, CFG)
+    assert np.isnan(fast).all()
+
+
 def test_reference_point_degenerate_inputs() -> None:
     assert reference_point(np.zeros((0, 3)), CFG) is None
     assert reference_point(np.full((100, 3), np.nan), CFG) is None

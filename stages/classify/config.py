@@ -69,6 +69,20 @@ class ClassifyConfig:
     plane_band_m: float = 0.1
     """Points this close to any fitted plane (any label) are the plane's, not a person's (a
     person's visible front stands >= ~0.2 m off a wall they lean on). 0: masks only."""
+    plane_band_in_extent: bool = True
+    """The plane_band_m test holds only inside the plane's extent (grown by
+    plane_band_extent_tolerance_m), not along the infinite plane: a reflection seen in a mirror near
+    a wall's line can lie on that wall's plane far past where the wall is (behind a wardrobe door at
+    a grazing angle), and is no wall. Tuning (reflections flagged): 909 89.1 -> 92.9 % (its h02's
+    wardrobe mirror), 202 96.0 -> 97.5, 101 96.6 -> 97.3 (real people 0.8 -> 0.5 %), 808 95.6 -> 95.9,
+    1313 95.4 -> 95.6, 606 unchanged, 505 97.0 -> 96.7; precision up on five, down 0.001 on 505.
+    Untuned sets: 9001 -4 detections, 7007 +3, 4242 -1, 5151 +1, 6262 +2 (docs/classify_e2e.md)."""
+    plane_band_extent_tolerance_m: float = 0.5
+    """How far outside a plane's extent the band test still holds (plane_band_in_extent): a wall's
+    fitted extent can stop short of a mirror on it (the layout's wall label did not reach it), and
+    the glass and wall around the reflection must still go. 0.25 (the judge's extent tolerance):
+    101 96.0 % (the wall beside a full-length mirror taken for the person: 4 reflections lost), 909
+    93.7; 1.0: 101 97.0, 202 97.2, 909 92.9 %."""
     max_window_pixels: int = 2048
     """A box's depth window is sampled every n-th row and column, with the smallest n that
     keeps it under this many pixels (a near person covers ~50k depth pixels; a few thousand

@@ -111,6 +111,7 @@ class WallSet:
     plane_pixels: npt.NDArray[np.bool_] | None  # (H, W) inliers of any plane (all labels)
     all_normals: npt.NDArray[np.float64]  # (P, 3) every plane (all labels), for the band test
     all_offsets_m: npt.NDArray[np.float64]  # (P,)
+    all_extents: npt.NDArray[np.float64]  # (P, 4, 3) origin, two in-plane unit axes, half sizes (inf: none)
 
     @staticmethod
     def from_planes(
@@ -153,13 +154,44 @@ class WallSet:
         all_normals = np.array([np.asarray(p.normal, np.float64) for p in kept]).reshape(-1, 3)
         all_normals /= np.maximum(np.sqrt((all_normals**2).sum(axis=1, keepdims=True)), 1e-12)
         all_offsets = np.array([float(p.offset_m) for p in kept], np.float64)
+        all_extents = np.array([_band_rectangle(p, cfg) for p in kept], np.float64).reshape(-1, 4, 3)
         return WallSet(
             np.asarray(chosen, np.int32), normals, offsets, has_extent, origins, basis,
-            edge_normals, edge_offsets, plane_pixels, all_normals, all_offsets,
+            edge_normals, edge_offsets, plane_pixels, all_normals, all_offsets, all_extents,
         )
 
     def __len__(self) -> int:
         return len(self.plane_index)
+
+
+def _band_rectangle(plane: Plane, cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
+    """(4, 3): the plane's extent rectangle for the band test, as origin, two in-plane unit axes and
+    (half width, half height, 0), grown by cfg.plane_band_extent_tolerance_m; half sizes inf where the plane has
+    no extent, or cfg.plane_band_in_extent is off (the band then runs along the infinite plane)."""
+    rectangle = np.zeros((4, 3))
+    rectangle[3, :2] = np.inf
+    corners = None if plane.extent_m is None else np.asarray(plane.extent_m, np.float64)
+    if not cfg.plane_band_in_extent or corners is None or corners.shape != (4, 3):
+        return rectangle
+    u, v = corners[1] - corners[0], corners[3] - corners[0]
+    width, height = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    if width < 1e-6 or height < 1e-6:
+        return rectangle
+    rectangle[0] = corners.mean(axis=0)
+    rectangle[1], rectangle[2] = u / width, v / height
+    grow_m = cfg.plane_band_extent_tolerance_m
+    rectangle[3, :2] = width / 2 + grow_m, height / 2 + grow_m
+    return rectangle
+
+
+def on_a_plane(points_m: npt.NDArray[np.floating], walls: WallSet, band_m: float) -> npt.NDArray[np.bool_]:
+    """(M, 3) -> (M,): points within band_m of a plane of walls.all_* and inside its band rectangle."""
+    points = np.asarray(points_m, np.float64)
+    near = np.abs(points @ walls.all_normals.T + walls.all_offsets_m) < band_m  # MxP
+    rel = points[:, None, :] - walls.all_extents[None, :, 0, :]  # MxPx3
+    inside = ((np.abs((rel * walls.all_extents[None, :, 1, :]).sum(axis=2)) <= walls.all_extents[None, :, 3, 0])
+              & (np.abs((rel * walls.all_extents[None, :, 2, :]).sum(axis=2)) <= walls.all_extents[None, :, 3, 1]))
+    return (near & inside).any(axis=1)
 
 
 _Polygon = tuple[npt.NDArray[np.float64], ...]
@@ -495,10 +527,9 @@ def _kernel_point(
         if excluded is None:
             excluded = _NO_EXCLUSION.setdefault(depth_mm.shape, np.zeros(depth_mm.shape, bool))
     band_m = cfg.plane_band_m if cfg.exclude_plane_pixels else 0.0
-    band_normals, band_offsets = walls.all_normals, walls.all_offsets_m
     r = registration
     point, n = box_reference_point(
-        depth_mm, excluded, band_normals, band_offsets, band_m,
+        depth_mm, excluded, walls.all_normals, walls.all_offsets_m, walls.all_extents, band_m,
         r.pixel_constants, r.b_u, r.b_v, r.b_w,
         r0, r1, c0, c1, stride, float(box[0]), float(box[1]), float(box[2]), float(box[3]),
         DEPTH_RANGE_M[0], DEPTH_RANGE_M[1],
@@ -576,8 +607,7 @@ def _numpy_point(
         keep &= ~(np.isin(flat_index, in_claimed) & (np.abs(box_points[:, 2] - z_m) <= cfg.mode_half_width_m))
     box_points = box_points[keep]
     if cfg.exclude_plane_pixels and cfg.plane_band_m > 0 and len(walls.all_offsets_m):
-        distance = np.abs(box_points @ walls.all_normals.T + walls.all_offsets_m)  # MxP
-        box_points = box_points[~(distance < cfg.plane_band_m).any(axis=1)]
+        box_points = box_points[~on_a_plane(box_points, walls, cfg.plane_band_m)]
     point = reference_point(box_points, cfg, sampled_min_points(cfg, stride),
                             window is not None and _cut_off(window, depth_mm.shape))
     return (np.full(3, np.nan) if point is None else point.astype(np.float64)), len(box_points) * stride * stride

@@ -15,7 +15,7 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def box_reference_point(
-    depth_mm, excluded, band_normals, band_offsets, band_m, pixel_constants, b_u, b_v, b_w,
+    depth_mm, excluded, band_normals, band_offsets, band_extents, band_m, pixel_constants, b_u, b_v, b_w,
     r0, r1, c0, c1, stride, x0, y0, x1, y1, z_lo, z_hi,
     bin_m, mode_fraction, half_width_m, min_points, min_width_m, cut_off,
     ex_x0, ex_y0, ex_x1, ex_y1, ex_z_lo, ex_z_hi,
@@ -51,8 +51,13 @@ def box_reference_point(
                     distance = (band_normals[k, 0] * x + band_normals[k, 1] * y
                                 + band_normals[k, 2] * z + band_offsets[k])
                     if abs(distance) < band_m:
-                        on_plane = True
-                        break
+                        # inside the plane's band rectangle (band_extents[k]: origin, axes, half sizes)
+                        ex, ey, ez = x - band_extents[k, 0, 0], y - band_extents[k, 0, 1], z - band_extents[k, 0, 2]
+                        a = ex * band_extents[k, 1, 0] + ey * band_extents[k, 1, 1] + ez * band_extents[k, 1, 2]
+                        b = ex * band_extents[k, 2, 0] + ey * band_extents[k, 2, 1] + ez * band_extents[k, 2, 2]
+                        if abs(a) <= band_extents[k, 3, 0] and abs(b) <= band_extents[k, 3, 1]:
+                            on_plane = True
+                            break
                 if on_plane:
                     continue
                 xs[n] = x
