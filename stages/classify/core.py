@@ -154,7 +154,7 @@ class WallSet:
         all_normals = np.array([np.asarray(p.normal, np.float64) for p in kept]).reshape(-1, 3)
         all_normals /= np.maximum(np.sqrt((all_normals**2).sum(axis=1, keepdims=True)), 1e-12)
         all_offsets = np.array([float(p.offset_m) for p in kept], np.float64)
-        all_extents = np.array([_band_rectangle(p, cfg) for p in kept], np.float64).reshape(-1, 4, 3)
+        all_extents = _band_rectangles(kept, cfg)
         return WallSet(
             np.asarray(chosen, np.int32), normals, offsets, has_extent, origins, basis,
             edge_normals, edge_offsets, plane_pixels, all_normals, all_offsets, all_extents,
@@ -164,24 +164,30 @@ class WallSet:
         return len(self.plane_index)
 
 
-def _band_rectangle(plane: Plane, cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
-    """(4, 3): the plane's extent rectangle for the band test, as origin, two in-plane unit axes and
-    (half width, half height, 0), grown by cfg.plane_band_extent_tolerance_m; half sizes inf where the plane has
-    no extent, or cfg.plane_band_in_extent is off (the band then runs along the infinite plane)."""
-    rectangle = np.zeros((4, 3))
-    rectangle[3, :2] = np.inf
-    corners = None if plane.extent_m is None else np.asarray(plane.extent_m, np.float64)
-    if not cfg.plane_band_in_extent or corners is None or corners.shape != (4, 3):
-        return rectangle
-    u, v = corners[1] - corners[0], corners[3] - corners[0]
-    width, height = float(np.linalg.norm(u)), float(np.linalg.norm(v))
-    if width < 1e-6 or height < 1e-6:
-        return rectangle
-    rectangle[0] = corners.mean(axis=0)
-    rectangle[1], rectangle[2] = u / width, v / height
+def _band_rectangles(planes: list[Plane], cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
+    """(P, 4, 3): each plane's extent rectangle for the band test, as origin, two in-plane unit axes
+    and (half width, half height, 0), grown by cfg.plane_band_extent_tolerance_m; half sizes inf
+    where a plane has no extent, or cfg.plane_band_in_extent is off (the band then runs along the
+    infinite plane)."""
+    rectangles = np.zeros((len(planes), 4, 3))
+    rectangles[:, 3, :2] = np.inf
+    if not cfg.plane_band_in_extent:
+        return rectangles
+    with_extent = [i for i, p in enumerate(planes) if p.extent_m is not None and np.shape(p.extent_m) == (4, 3)]
+    if not with_extent:
+        return rectangles
+    corners = np.array([planes[i].extent_m for i in with_extent], np.float64)  # (E, 4, 3)
+    u, v = corners[:, 1] - corners[:, 0], corners[:, 3] - corners[:, 0]
+    width, height = np.linalg.norm(u, axis=1), np.linalg.norm(v, axis=1)
+    ok = (width > 1e-6) & (height > 1e-6)
+    rows = np.asarray(with_extent)[ok]
+    rectangles[rows, 0] = corners[ok].mean(axis=1)
+    rectangles[rows, 1] = u[ok] / width[ok, None]
+    rectangles[rows, 2] = v[ok] / height[ok, None]
     grow_m = cfg.plane_band_extent_tolerance_m
-    rectangle[3, :2] = width / 2 + grow_m, height / 2 + grow_m
-    return rectangle
+    rectangles[rows, 3, 0] = width[ok] / 2 + grow_m
+    rectangles[rows, 3, 1] = height[ok] / 2 + grow_m
+    return rectangles
 
 
 def on_a_plane(points_m: npt.NDArray[np.floating], walls: WallSet, band_m: float) -> npt.NDArray[np.bool_]:
