@@ -1,6 +1,6 @@
 """Numba kernel for the per-box hot loop: register the box's depth window into the color image,
 keep the pixels that land inside the box (and on no fitted plane: not excluded by mask,
-not within band_m of any plane), and take the near depth
+not within band_m of a plane inside its band rectangle), and take the near depth
 mode's median point, in one pass without temporaries.
 
 It computes exactly what `Registration.box_points` followed by `core.reference_point` compute
