@@ -781,17 +781,23 @@ def _door_without_depth(
     a mirror, and the mirror returns nothing (the room it shows lies beyond the sensor's range)."""
     if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0:
         return None
-    window = registration.depth_box(box, float(point_m[2]))
-    area = window_area(window)
-    if window is None or area == 0:
-        return None
-    r0, r1, c0, c1 = window
-    if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) < cfg.no_depth_on_wall_fraction * area:
+    if not _mostly_without_depth(depth_mm, registration.depth_box(box, float(point_m[2])), cfg):
         return None
     for row in holding:
         if abs(float(surfaces.normals[row] @ point_m + surfaces.offsets_m[row])) < cfg.plane_band_m:
             return row
     return None
+
+
+def _mostly_without_depth(
+    depth_mm: npt.NDArray[np.uint16], window: tuple[int, int, int, int] | None, cfg: ClassifyConfig
+) -> bool:
+    """Whether at least cfg.no_depth_on_wall_fraction of a depth window returns no depth."""
+    area = window_area(window)
+    if window is None or area == 0:
+        return False
+    r0, r1, c0, c1 = window
+    return np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) >= cfg.no_depth_on_wall_fraction * area
 
 
 def _door_around_no_depth(
@@ -810,12 +816,7 @@ def _door_around_no_depth(
     for row in surfaces_holding_box(box, surfaces, registration, cfg.clutter_extent_tolerance_m):
         normal, offset = surfaces.normals[row], float(surfaces.offsets_m[row])
         reach = -(offset + float(normal @ center)) / float(normal @ ray)
-        window = registration.depth_box(box, float((center + reach * ray)[2]))
-        area = window_area(window)
-        if window is None or area == 0:
-            continue
-        r0, r1, c0, c1 = window
-        if np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) >= cfg.no_depth_on_wall_fraction * area:
+        if _mostly_without_depth(depth_mm, registration.depth_box(box, float((center + reach * ray)[2])), cfg):
             return row
     return None
 

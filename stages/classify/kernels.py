@@ -325,17 +325,18 @@ def framing(
                         if (z <= 0 or zt < z - jump_steps * step) and _solid(depth_mm, rays, front, tr, tc):
                             near_r[nearer], near_c[nearer] = tr, tc
                             nearer += 1
-                            near_sum += zt - _front_z(rays, front, tr, tc) - front[4]
+                            near_sum += zt - (_front_z(rays, front, tr, tc) + front[4])  # less the person's plane
                         continue
                 no_depth += 1
             elif (zn < _front_z(rays, front, rr, cc)) if z <= 0 else (zn < z - step):
                 # a nearer neighbour blocks the walk; it is frame when it is in front of the person,
                 # a clear jump (from a pixel without depth: any), and part of a surface
+                front_z = _front_z(rays, front, rr, cc)
                 jump = z <= 0 or zn < z - jump_steps * step
-                if zn < _front_z(rays, front, rr, cc) and jump and _solid(depth_mm, rays, front, rr, cc):
+                if zn < front_z and jump and _solid(depth_mm, rays, front, rr, cc):
                     near_r[nearer], near_c[nearer] = rr, cc
                     nearer += 1
-                    near_sum += zn - _front_z(rays, front, rr, cc) - front[4]
+                    near_sum += zn - (front_z + front[4])  # less the person's plane there
                 continue
             visited[rr, cc] = True
             if tail >= max_pixels:
