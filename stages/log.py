@@ -2,16 +2,21 @@
 
 The only module that imports rerun. One `RerunLogger` per recording; `mode` is save (to
 `DIR/<recording>.rrd`), spawn (a viewer), connect[=URL] (a running viewer) or off (not built at all).
+Per-frame rows are gathered per entity and sent as columns every `batch_frames` frames (one
+`send_columns` per entity instead of one `log` per entity and frame); what holds on every frame is
+logged once, static.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -78,6 +83,10 @@ class RerunConfig:
     verdict; boxes, planes and series are logged on every frame."""
     layout_threshold: float = 0.5
     """Heat-map threshold for the logged segmentation image."""
+    batch_frames: int = 32
+    """Frames gathered before their rows go to Rerun, as columns: one call per entity per batch
+    instead of one per entity per frame (Rerun's Python layer costs ~0.1 ms a call). A viewer
+    (spawn, connect) sees frames up to this many frames late; 1 sends each frame as it comes."""
 
 
 def blueprint() -> rrb.Blueprint:
@@ -117,6 +126,36 @@ def _rect_outline(corners: npt.NDArray[np.float64]) -> npt.NDArray[np.float32]:
     return np.vstack([corners, corners[:1]]).astype(np.float32)
 
 
+@dataclass
+class _Rows:
+    """One entity's rows not yet sent: each row's frame and stamp and, per component, its value.
+    `partitioned`: a row holds a list of instances (boxes, points) whose count is in `lengths`;
+    otherwise a row holds one instance (an image, a scalar)."""
+
+    archetype: Any
+    partitioned: bool
+    frames: list[int] = field(default_factory=list)
+    stamps_ns: list[int] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    values: dict[str, list[Any]] = field(default_factory=dict)
+
+    def add(self, frame: Frame, components: dict[str, Any]) -> None:
+        self.frames.append(frame.index)
+        self.stamps_ns.append(frame.stamp_ns)
+        if self.partitioned:
+            self.lengths.append(len(next(iter(components.values()))))
+        for name, value in components.items():
+            self.values.setdefault(name, []).append(value)
+
+    def columns(self) -> Any:
+        """The rows as Rerun component columns."""
+        if not self.partitioned:
+            return self.archetype.columns(**self.values)
+        joined = {name: np.concatenate(rows) if isinstance(rows[0], np.ndarray) else list(itertools.chain(*rows))
+                  for name, rows in self.values.items()}
+        return self.archetype.columns(**joined).partition(self.lengths)
+
+
 class RerunLogger:
     """Logs frames of one recording to one Rerun recording stream."""
 
@@ -124,6 +163,8 @@ class RerunLogger:
         """`rrd_path` is the file that mode save writes (a window of a long recording gets its own);
         windows share the recording's id, so the viewer shows the files it opens together as one
         recording. The file is written as `<rrd_path>.tmp` and renamed by `close`."""
+        if cfg.batch_frames < 1:
+            raise ValueError(f"rerun batch_frames must be at least 1, got {cfg.batch_frames}")
         self.cfg = cfg
         self.stream = rr.RecordingStream("mirage", recording_id=recording)
         self.path: Path | None = None
@@ -147,7 +188,8 @@ class RerunLogger:
         self._calibrated = False
         self._depth_shape: tuple[int, int] | None = None
         self._stages: tuple[str, ...] | None = None
-        self._tracks_logged: set[int] = set()
+        self._rows: dict[str, _Rows] = {}
+        self._frames_gathered = 0
 
     def __enter__(self) -> RerunLogger:
         return self
@@ -157,8 +199,10 @@ class RerunLogger:
         self.close(keep=exc_type is None)
 
     def close(self, keep: bool = True) -> None:
-        """Flush and end the stream; the saved file is renamed into place (`keep`) or deleted (a
-        file already renamed into place stays)."""
+        """Send the gathered rows (`keep`), flush and end the stream; the saved file is renamed into
+        place (`keep`) or deleted (a file already renamed into place stays)."""
+        if keep:
+            self._send()
         self.stream.flush()
         self.stream.disconnect()
         if self.tmp_path is not None and self.path is not None:
@@ -168,11 +212,10 @@ class RerunLogger:
                 self.tmp_path.unlink(missing_ok=True)
 
     def log(self, frame: Frame) -> Frame:
-        """Log one frame; returns it with timings_ms["log"] set."""
+        """Log one frame; returns it with timings_ms["log"] set (on a frame that ends a batch, it
+        includes sending the batch)."""
         started = time.perf_counter()
         s = self.stream
-        s.set_time("frame", sequence=frame.index)
-        s.set_time("stamp", timestamp=frame.stamp_ns * 1e-9)
         if not self._calibrated:
             self._log_calibration(frame)
             self._calibrated = True
@@ -185,12 +228,33 @@ class RerunLogger:
         self._log_planes(frame)
         self._log_persons(frame)
         if self._stages is None:
-            # One entity, one series per stage: a single log call per frame.
+            # One entity, one series per stage: a single row per frame.
             self._stages = tuple(frame.timings_ms)
             s.log(SERIES_MS, rr.SeriesLines(names=list(self._stages)), static=True)
-        s.log(SERIES_MS, rr.Scalars([frame.timings_ms.get(stage, math.nan) for stage in self._stages]))
+        self._row(frame, SERIES_MS, rr.Scalars,
+                  scalars=np.array([frame.timings_ms.get(stage, math.nan) for stage in self._stages]))
+        self._frames_gathered += 1
+        if self._frames_gathered >= self.cfg.batch_frames:
+            self._send()
         elapsed_ms = (time.perf_counter() - started) * 1e3
         return _with_log_time(frame, elapsed_ms)
+
+    def _row(self, frame: Frame, entity: str, archetype: Any, partitioned: bool = True, **components: Any) -> None:
+        """Gather one row of `entity` on `frame`: per component a sequence of instances
+        (`partitioned`, all of one length) or a single instance."""
+        rows = self._rows.get(entity)
+        if rows is None:
+            rows = self._rows[entity] = _Rows(archetype, partitioned)
+        rows.add(frame, components)
+
+    def _send(self) -> None:
+        """Send every gathered row, one `send_columns` per entity, on both timelines."""
+        for entity, rows in self._rows.items():
+            indexes = [rr.TimeColumn("frame", sequence=rows.frames),
+                       rr.TimeColumn("stamp", timestamp=np.array(rows.stamps_ns, dtype="datetime64[ns]"))]
+            self.stream.send_columns(entity, indexes=indexes, columns=rows.columns())
+        self._rows = {}
+        self._frames_gathered = 0
 
     def _log_calibration(self, frame: Frame) -> None:
         s = self.stream
@@ -215,22 +279,24 @@ class RerunLogger:
               static=True)
 
     def _log_images(self, frame: Frame) -> None:
-        s = self.stream
         if frame.color is not None:
             if frame.color.encoding in ("jpeg", "png"):
                 # the bytes as recorded; the viewer tells JPEG from PNG by their first bytes
-                s.log(COLOR_IMAGE, rr.EncodedImage.from_fields(blob=frame.color.data))
+                self._row(frame, COLOR_IMAGE, rr.EncodedImage, partitioned=False, blob=frame.color.data)
             else:
-                s.log(COLOR_IMAGE, rr.Image(frame.color.decode(), color_model="BGR"))
+                bgr = frame.color.decode()
+                self._row(frame, COLOR_IMAGE, rr.Image, partitioned=False, buffer=bgr.tobytes(),
+                          format=_image_format(bgr, color_model="BGR"))
         if frame.depth_mm is not None:
             # format and metre scale are static (calibration); a depth image that does not match
             # its camera_info's size cannot be drawn with them and is left out of the log
             if frame.depth_mm.shape == self._depth_shape:
-                s.log(DEPTH_IMAGE, rr.DepthImage.from_fields(buffer=frame.depth_mm.tobytes()))
+                self._row(frame, DEPTH_IMAGE, rr.DepthImage, partitioned=False, buffer=frame.depth_mm.tobytes())
             self._log_points(frame)
         labels = frame.layout_labels(self.cfg.layout_threshold)
         if labels is not None:
-            s.log(LAYOUT_IMAGE, rr.SegmentationImage(labels))
+            self._row(frame, LAYOUT_IMAGE, rr.SegmentationImage, partitioned=False, buffer=labels.tobytes(),
+                      format=_image_format(labels))
 
     def _log_points(self, frame: Frame) -> None:
         assert frame.depth_mm is not None
@@ -240,13 +306,10 @@ class RerunLogger:
         valid = np.flatnonzero(depth)  # k
         rays = _decimated_rays(frame.depth_intrinsics, stride)[valid]  # kx3
         points = rays * (depth[valid] * np.float32(1e-3))[:, None]  # kx3, float32
-        colors = np.array([POINT_RGBA], np.uint32)
-        if frame.planes:
-            grid = np.full(depth.shape, POINT_RGBA, np.uint32)  # n
-            for plane in frame.planes:
-                grid[plane.mask[::stride, ::stride].ravel()] = PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA)
-            colors = grid[valid]
-        self.stream.log(POINTS, rr.Points3D(points, colors=colors))  # radius: static, at calibration
+        grid = np.full(depth.shape, POINT_RGBA, np.uint32)  # n
+        for plane in frame.planes or ():
+            grid[plane.mask[::stride, ::stride].ravel()] = PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA)
+        self._row(frame, POINTS, rr.Points3D, positions=points, colors=grid[valid])  # radius: static
 
     def _log_boxes(self, frame: Frame) -> None:
         detections = frame.detections
@@ -263,8 +326,8 @@ class RerunLogger:
                 labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
             colors.append(VERDICT_RGBA[verdict])
         xyxy = detections.boxes.reshape(-1, 4)
-        self.stream.log(BOXES, rr.Boxes2D(centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2, half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2,
-                                          labels=labels, colors=np.array(colors, np.uint32)))
+        self._row(frame, BOXES, rr.Boxes2D, centers=(xyxy[:, :2] + xyxy[:, 2:]) / 2,
+                  half_sizes=(xyxy[:, 2:] - xyxy[:, :2]) / 2, labels=labels, colors=np.array(colors, np.uint32))
 
     def _log_planes(self, frame: Frame) -> None:
         if frame.planes is None:
@@ -272,7 +335,7 @@ class RerunLogger:
         strips = [_rect_outline(plane.extent_m) for plane in frame.planes]
         colors = np.array([PLANE_RGBA.get(plane.label, OTHER_PLANE_RGBA) for plane in frame.planes], np.uint32)
         labels = [f"{plane.label} {i}" for i, plane in enumerate(frame.planes)]
-        self.stream.log(PLANES, rr.LineStrips3D(strips, colors=colors, labels=labels))  # radius: static
+        self._row(frame, PLANES, rr.LineStrips3D, strips=strips, colors=colors, labels=labels)  # radius: static
 
     def _log_persons(self, frame: Frame) -> None:
         verdicts = frame.verdicts
@@ -282,16 +345,23 @@ class RerunLogger:
         known = ~np.isnan(points).any(axis=1)
         colors = np.array([VERDICT_RGBA[v] for v in verdicts.verdict], np.uint32)
         labels = [f"d{i} {v}" for i, v in enumerate(verdicts.verdict)]
-        self.stream.log(PERSONS, rr.Points3D(points[known], colors=colors[known],
-                                             labels=[labels[i] for i in np.flatnonzero(known)]))  # radius: static
+        self._row(frame, PERSONS, rr.Points3D, positions=points[known], colors=colors[known],
+                  labels=[labels[i] for i in np.flatnonzero(known)])  # radius: static
         links = [np.stack([points[i], points[j]]) for i, j in enumerate(verdicts.pair_index.tolist())
                  if j >= 0 and known[i] and known[j]]
-        self.stream.log(PAIRS, rr.LineStrips3D(links))  # colour and radius: static
+        self._row(frame, PAIRS, rr.LineStrips3D, strips=links)  # colour and radius: static
         for index, margin in enumerate(verdicts.margin_m.tolist()):
             if not math.isnan(margin):
                 track = int(verdicts.track_id[index])
                 name = f"track{track}" if track >= 0 else f"d{index}"
-                self.stream.log(f"{SERIES_MARGIN}/{name}", rr.Scalars(margin))
+                self._row(frame, f"{SERIES_MARGIN}/{name}", rr.Scalars, partitioned=False, scalars=margin)
+
+
+def _image_format(image: npt.NDArray[Any], color_model: str | None = None) -> rr.components.ImageFormat:
+    """Rerun's description of an (H, W) or (H, W, C) array's buffer."""
+    height, width = image.shape[:2]
+    return rr.components.ImageFormat(width=width, height=height, color_model=color_model,
+                                     channel_datatype=rr.encodings.ChannelDatatype.from_np_dtype(image.dtype))
 
 
 def _with_log_time(frame: Frame, ms: float) -> Frame:

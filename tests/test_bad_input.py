@@ -38,6 +38,24 @@ def test_truncated_mcap_keeps_the_readable_frames(tmp_path: Path) -> None:
     assert frames["frame"].to_list() == list(range(frames.height))
 
 
+def test_truncated_mcap_keeps_every_read_frame_in_the_rrd(tmp_path: Path) -> None:
+    # the logger sends rows in batches of frames: the batch under way when the recording fails is
+    # still sent
+    import rerun as rr
+
+    path = write_recording(tmp_path / "h" / "cut.mcap", frames=30)
+    path.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.6)])
+    cfg = PipelineConfig(rerun=RerunConfig(mode="save", batch_frames=4))
+    result = run_recording(path, tmp_path / "out", cfg, Resources(cfg))
+    assert result.status == "failed"
+    frames = written_frames(tmp_path / "out")
+    assert frames.height % 4 != 0  # a batch was under way
+    logged = [index for chunk in rr.chunk.RrdReader(tmp_path / "out" / "cut.rrd").stream()
+              if str(chunk.entity_path) == "/world/depth_camera/depth" and not chunk.is_static
+              for index in chunk.to_record_batch().column("frame").to_pylist()]
+    assert sorted(logged) == frames["frame"].to_list()
+
+
 def test_corrupted_chunk_is_reported_and_earlier_frames_kept(tmp_path: Path) -> None:
     path = write_recording(tmp_path / "h" / "bad.mcap", frames=30)
     data = bytearray(path.read_bytes())

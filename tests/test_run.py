@@ -11,7 +11,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pipeline.cli import main
-from tests.conftest import write_recording
+from pipeline.graph import PipelineConfig, Resources
+from pipeline.run import run_recording
+from stages.log import RerunConfig
+from tests.conftest import BASE_NS, STEP_NS, write_recording
 
 DESIGN_DETECTION_COLUMNS = {
     "recording": pl.String, "household": pl.String, "frame": pl.Int64, "stamp_ns": pl.Int64,
@@ -124,6 +127,29 @@ def test_heavy_parts_every_nth_frame_boxes_always(tmp_path: Path) -> None:
     assert entities["/world/color_camera/image"] == 3  # frames 0, 3, 6
     assert entities["/world/depth_camera/depth"] == 3
     assert entities["/world/color_camera/image/detections"] == 7
+
+
+def test_rows_sent_in_batches_keep_their_frame_stamp_and_instances(tmp_path: Path) -> None:
+    # rows go to Rerun as columns, a batch of frames at a time: every row keeps its own frame
+    # index, its exact stamp and its own boxes, across batch boundaries
+    import pyarrow as pa
+    import rerun as rr
+
+    counts = [1, 0, 2, 3, 1, 2, 0]
+    path = write_recording(tmp_path / "in" / "h" / "r.mcap", frames=7, detection_counts=counts)
+    cfg = PipelineConfig(rerun=RerunConfig(mode="save", batch_frames=3))
+    run_recording(path, tmp_path / "out", cfg, Resources(cfg))
+    boxes: dict[int, int] = {}
+    stamps: dict[int, int] = {}
+    for chunk in rr.chunk.RrdReader(tmp_path / "out" / "r.rrd").stream():
+        if str(chunk.entity_path) == "/world/color_camera/image/detections" and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            for frame, stamp, centers in zip(batch.column("frame").to_pylist(),
+                                             batch.column("stamp").cast(pa.int64()).to_pylist(),
+                                             batch.column("Boxes2D:centers").to_pylist()):
+                boxes[frame], stamps[frame] = len(centers), stamp
+    assert boxes == dict(enumerate(counts))
+    assert stamps == {i: BASE_NS + i * STEP_NS + 3_000_000 for i in range(7)}  # the color stamp, to the ns
 
 
 def test_rrd_holds_the_recorded_depth_and_color_bytes(tmp_path: Path) -> None:

@@ -49,6 +49,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rerun", default="save", help="save (DIR/<recording>.rrd) | spawn | connect[=URL] | off")
     p.add_argument("--rerun-heavy-every", type=int, default=1,
                    help="log images and point clouds every N-th frame (and on reflected/unknown frames)")
+    p.add_argument("--rerun-batch-frames", type=int, default=32,
+                   help="frames gathered before they go to Rerun as columns (a viewer sees them this many "
+                        "frames late); 1: each frame as it comes")
     p.add_argument("--point-budget", type=int, default=5_000, help="most points logged per frame")
     p.add_argument("--engine", default="local", choices=["local", "ray"], help="where recordings run")
     p.add_argument("--workers", type=int, default=1, help="worker processes (local engine)")
@@ -96,7 +99,8 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
                                   opening_check=not args.no_opening_check,
                                   framed_picture_border=not args.no_framed_border,
                                   clutter_check=not args.no_clutter_check)
-    rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every)
+    rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every,
+                        batch_frames=args.rerun_batch_frames)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,
                           rerun=rerun, threads=args.threads)
 
