@@ -16,7 +16,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
@@ -457,9 +457,28 @@ class _Pairer:
 
 # -- the reader -----------------------------------------------------------------------------------------
 
+class _Ros1Decoders(Ros1DecoderFactory):
+    """mcap_ros1's factory, with the message classes it generates shared by every file of the process
+    whose schema has the same name and text. mcap_ros1 generates a class per schema and file (genpy
+    writes it to a new temporary directory and appends that to sys.path, ~35 ms a schema); iai_kinect2
+    recordings are ROS 1, and a batch of hundreds of them grew sys.path by five entries a recording."""
+
+    _generated: ClassVar[dict[tuple[str, bytes], type]] = {}
+
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Any:
+        if schema is not None and schema.id not in self._types:
+            known = self._generated.get((schema.name, schema.data))
+            if known is not None:
+                self._types[schema.id] = known
+        decoder = super().decoder_for(message_encoding, schema)
+        if decoder is not None and schema is not None:
+            self._generated.setdefault((schema.name, schema.data), self._types[schema.id])
+        return decoder
+
+
 def _decoders() -> list[Any]:
     """Fresh factories per file: they cache decoders by schema id, which is only unique within a file."""
-    return [Ros2DecoderFactory(), Ros1DecoderFactory()]
+    return [Ros2DecoderFactory(), _Ros1Decoders()]
 
 
 def household_of(path: Path, metadata: list[Any]) -> str:

@@ -139,3 +139,19 @@ def test_windows_cut_at_chunks_read_the_same_frames_as_the_whole(tmp_path: Path)
     np.testing.assert_array_equal(pieces[17].depth_mm, whole[17].depth_mm)
     assert unpaired == whole_report.unpaired == {}
     assert pieces[0].color_intrinsics == whole[0].color_intrinsics  # calibration read for every window
+
+
+def test_ros1_message_classes_are_generated_once_per_process(tmp_path: Path) -> None:
+    # mcap_ros1 generates a class per schema and file, each in a new temporary directory on sys.path;
+    # the reader shares them across files by schema text, so a batch of ROS 1 recordings does not
+    # grow sys.path, and each file still decodes its own messages
+    import sys
+
+    first = write_recording(tmp_path / "h" / "first.mcap", "ros1", frames=3, detection_counts=[1, 2, 0])
+    second = write_recording(tmp_path / "h" / "second.mcap", "ros1", frames=2, detection_counts=[3, 1])
+    list(read_frames(first, DecodeConfig(), RecordingReport(first)))
+    entries = len(sys.path)
+    frames = list(read_frames(second, DecodeConfig(), RecordingReport(second)))
+    assert len(sys.path) == entries
+    assert [len(f.detections) for f in frames] == [3, 1]
+    np.testing.assert_array_equal(frames[1].depth_mm, depth_image(1))
