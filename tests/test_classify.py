@@ -667,12 +667,13 @@ def test_reflection_in_a_mirror_that_returns_no_depth_is_reflected_when_the_layo
     assert v.verdict[real] == "real" and v.verdict[reflection] == "reflected"
     assert np.isnan(v.margin_m[reflection]) and np.isnan(v.point_m[reflection]).all()
     assert v.pair_index[reflection] == -1 and v.plane_index[reflection] == 0  # the wall holding it
-    without_layout = classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG)
+    no_image = dataclasses.replace(CFG, mirror_image_check=False)  # the check below would take it
+    without_layout = classify_frame(depth_mm, scene.boxes, scene.planes, registration, no_image)
     assert without_layout.verdict[reflection] == "unknown"
     # half-size layout heat maps work the same (windows are scaled)
     half = layout[:, ::2, ::2]
     assert classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG, layout=half).verdict == v.verdict
-    off = dataclasses.replace(CFG, no_depth_on_wall_fraction=0.0)
+    off = dataclasses.replace(no_image, no_depth_on_wall_fraction=0.0)
     assert classify_frame(depth_mm, scene.boxes, scene.planes, registration, off, layout=layout).verdict[reflection] == "unknown"
 
 
@@ -943,6 +944,24 @@ def test_classify_stage_fills_unknown_from_the_track_where_the_depth_sees_nobody
         assert not out[2].verdicts.from_track.any()
 
 
+def test_classify_stage_prefers_a_tracks_verdict_to_a_mirror_image_and_infers_one_without_it() -> None:
+    # what the depth saw of a person in earlier frames beats a coincidence of boxes: the mirror-image
+    # check explains only boxes whose track has no verdict yet
+    scene, real, reflection = mirror_room()
+    no_mirror_depth = np.where(scene.depth_mm > 3050, 0, scene.depth_mm).astype(np.uint16)
+    seen_then_not = [scene_frame(scene, 0), scene_frame(scene, 1, depth_mm=no_mirror_depth)]
+    out = list(classify(iter(seen_then_not), ClassifyConfig()))
+    assert out[1].verdicts.verdict == ("real", "reflected")
+    assert out[1].verdicts.from_track[reflection] and np.isnan(out[1].verdicts.point_m[reflection]).all()
+    never_seen = list(classify(iter([scene_frame(scene, 0, depth_mm=no_mirror_depth)]), ClassifyConfig()))
+    v = never_seen[0].verdicts
+    assert v.verdict == ("real", "reflected") and not v.from_track.any() and v.pair_index[reflection] == real
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+    none = np.zeros(2, bool)
+    judged = classify_frame(no_mirror_depth, scene.boxes, scene.planes, registration, CFG, image_candidates=none)
+    assert judged.verdict == ("real", "unknown")
+
+
 def test_config_validation() -> None:
     with pytest.raises(ValueError, match="rule must be 'extent' or 'infinite'"):
         ClassifyConfig(rule="paper")  # type: ignore[arg-type]
@@ -986,3 +1005,45 @@ def test_wall_partly_inside_a_box_is_kept() -> None:
     strict = dataclasses.replace(CFG, max_wall_in_boxes_fraction=0.01)  # a wall with >= 1 % in boxes
     assert planes_in_boxes(scene.planes, scene.boxes, registration, strict, scene.depth_mm.shape) == {0}
     assert verdicts_of(scene, strict).verdict == ("unknown", "unknown")  # no wall left
+
+
+def test_a_box_without_depth_where_a_real_persons_mirror_image_falls_is_that_image() -> None:
+    # the mirror returns no depth and there is no layout: nothing of the box says "mirror", but the
+    # real person's point mirrored across the wall projects into it, at the size of their box
+    scene, real, reflection = mirror_room()
+    depth_mm = scene.depth_mm.copy()
+    depth_mm[depth_mm > 3050] = 0
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+    v = classify_frame(depth_mm, scene.boxes, scene.planes, registration, CFG)
+    assert v.verdict[real] == "real" and v.verdict[reflection] == "reflected"
+    assert v.pair_index[reflection] == real and v.plane_index[reflection] == 0
+    in_front_m = 3.0 - float(v.point_m[real, 2])  # the wall is z = 3 m
+    assert v.margin_m[reflection] == pytest.approx(-in_front_m, abs=0.01)
+    np.testing.assert_allclose(v.point_m[reflection], v.point_m[real] * [1, 1, 0] + [0, 0, 3.0 + in_front_m],
+                               atol=0.01)
+    assert v.verdict_infinite[reflection] == "unknown"  # the paper's rule has no such inference
+    off = dataclasses.replace(CFG, mirror_image_check=False)
+    assert classify_frame(depth_mm, scene.boxes, scene.planes, registration, off).verdict[reflection] == "unknown"
+    # a box without depth one box width to the side of where the image falls is not it
+    shifted = scene.boxes.copy()
+    shifted[reflection, [0, 2]] += scene.boxes[reflection, 2] - scene.boxes[reflection, 0]
+    assert classify_frame(depth_mm, shifted, scene.planes, registration, CFG).verdict[reflection] == "unknown"
+
+
+def test_a_mirror_image_beyond_the_depth_cameras_view_at_the_color_images_side_is_reflected() -> None:
+    # the color camera sees wider than the depth camera: a real person's image in a mirror on the
+    # right-hand wall falls at the color image's right edge, where no depth pixel projects. The
+    # line of sight to it meets the wall where the depth camera does not see, so the wall's fitted
+    # extent (what the depth saw) cannot rule the crossing out
+    side_wall = wall_x(1.9, (0.5, 5.0), (-1.5, 1.5))
+    person, image = (1.3, 0.2, 3.0), (2.5, 0.2, 3.0)
+    scene = build_scene([side_wall], [[0]], [person, image])
+    color = scene.color_intrinsics
+    boxes = scene.boxes.copy()
+    boxes[:, [0, 2]] = np.clip(boxes[:, [0, 2]], 0, color.width)  # the detector's box stops at the edge
+    assert boxes[1, 2] == color.width
+    registration = registration_for(scene.depth_intrinsics, color, scene.color_from_depth)
+    assert len(registration.box_points(scene.depth_mm, boxes[1])[0]) == 0  # no depth pixel falls in it
+    v = classify_frame(scene.depth_mm, boxes, scene.planes, registration, CFG)
+    assert v.verdict == ("real", "reflected") and v.pair_index[1] == 0
+    assert v.point_m[1, 0] == pytest.approx(2 * 1.9 - v.point_m[0, 0], abs=0.02)

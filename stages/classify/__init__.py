@@ -119,6 +119,7 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
         detections = frame.detections
         count = 0 if detections is None else len(detections)
         problem = _frame_problem(frame, cfg) if count else None
+        track_id = tracker.update(frame.index, detections.boxes) if cfg.track and detections is not None and count else None
         if count == 0:
             verdicts = unknown_verdicts(0)
         elif problem is not None:
@@ -132,13 +133,12 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
             registration = registration_for(
                 frame.depth_intrinsics, frame.color_intrinsics, frame.color_from_depth
             )
+            candidates = ~tracker.judged_before(track_id) if track_id is not None and cfg.track_fill else None
             verdicts = classify_frame(
                 frame.depth_mm, detections.boxes, frame.planes, registration, cfg, walls,
-                layout=frame.layout, surfaces=surfaces,
+                layout=frame.layout, surfaces=surfaces, image_candidates=candidates,
             )
-        if cfg.track and count:
-            assert detections is not None
-            track_id = tracker.update(frame.index, detections.boxes)
+        if track_id is not None:
             if problem is None:
                 verdicts = tracker.judge(track_id, verdicts)
             else:  # a frame that was not judged (no depth, no planes) keeps `unknown`

@@ -196,6 +196,19 @@ class ClassifyConfig:
     (at that depth) is checked against the layout as above."""
     pair_distance_m: float = 0.5
     """A reflected point mirrored across its plane pairs with a real detection this close."""
+    mirror_image_check: bool = True
+    """A box still `unknown` (no depth of its own: beyond the depth camera's narrower field of view
+    at the color image's sides, or beyond its range) where a real person's mirror image across a
+    wall would be seen is that image: `reflected`, its point the mirror image, its pair that
+    person, its margin how far behind the wall the image is. The image is the person's point
+    mirrored across the wall (mirror_image_min_front_m in front of it), the line of sight to it
+    meeting the wall inside its extent or where the depth camera does not see; its box the
+    person's, scaled by the two depths, must overlap the unknown box by mirror_image_min_iou."""
+    mirror_image_min_iou: float = 0.3
+    """Mirror-image check: IoU of the predicted image box (the real person's box height and width,
+    scaled by the depths, about the image point's projection) with the unknown box."""
+    mirror_image_min_front_m: float = 0.3
+    """Mirror-image check: the real person stands at least this far in front of the wall."""
     track: bool = True
     """Associate detections across frames (greedy IoU) and fill `track_id`."""
     track_min_iou: float = 0.3

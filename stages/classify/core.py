@@ -7,6 +7,7 @@
 - `judge(points, walls, cfg)`: per reference point, the verdict by both rules, the deciding
   plane and the signed margin.
 - `pair_reflections(...)`: a reflected point mirrored across its plane, matched to a real one.
+- `mirror_images(...)`: boxes without depth explained as a real person's image across a wall.
 - `classify_frame(...)`: all of it for one frame's boxes -> Verdicts (track ids left at -1).
 """
 
@@ -21,6 +22,7 @@ import numpy.typing as npt
 
 from recordings.frame import (
     CLUTTER_PLANE_LABEL,
+    Intrinsics,
     LABEL_WALL,
     LAYOUT_CLASSES,
     Plane,
@@ -28,7 +30,7 @@ from recordings.frame import (
     Verdicts,
     labels_from_heatmaps,
 )
-from recordings.geometry import up_direction
+from recordings.geometry import project, up_direction
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
 from stages.classify.kernels import (
@@ -432,6 +434,131 @@ def pair_reflections(
     return pairs
 
 
+@dataclass(frozen=True, slots=True)
+class MirrorImage:
+    """An unknown box explained as the image of real detection `real` across wall row `wall`."""
+
+    real: int
+    wall: int
+    point_m: npt.NDArray[np.float64]  # (3,) the image: the person's point mirrored across the wall
+    behind_m: float  # how far behind the wall the image is (the person's distance in front of it)
+
+
+def _box_iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
+    width = min(a[2], b[2]) - max(a[0], b[0])
+    height = min(a[3], b[3]) - max(a[1], b[1])
+    if width <= 0 or height <= 0:
+        return 0.0
+    inter = width * height
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def _seen_by_depth(point_m: npt.NDArray[np.float64], registration: Registration) -> bool:
+    """Whether the depth camera's image holds this point's projection (depth camera frame)."""
+    if point_m[2] <= 0:
+        return False
+    d = registration.depth_intrinsics
+    u, v = project(point_m, d)
+    return bool(0 <= u < d.width and 0 <= v < d.height)
+
+
+def _image_box(
+    box: npt.NDArray[np.float64], depth_m: float, normal: npt.NDArray[np.float64], offset_m: float,
+    registration: Registration,
+) -> tuple[tuple[float, float, float, float], tuple[bool, bool, bool, bool]]:
+    """A real person's color box, its corners put at the person's depth (color camera frame) and
+    mirrored across the plane n.X + d = 0 (depth camera frame) -> the image's box (x0, y0, x1, y1),
+    clipped to the color image, and per side whether the person's box was cut off by the image's
+    border there (the image's extent on that side is then unknown). A mirror flips left and right:
+    each side of the image's box comes from the person's side that projects there."""
+    color, to_color = registration.color_intrinsics, registration.color_from_depth
+    x0, y0, x1, y1 = (float(c) for c in box)
+    corners = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]])
+    rays = np.column_stack([(corners[:, 0] - color.cx) / color.fx, (corners[:, 1] - color.cy) / color.fy, np.ones(4)])
+    in_depth = to_color.inverse().apply(rays * depth_m)  # 4x3
+    mirrored = in_depth - 2.0 * (in_depth @ normal + offset_m)[:, None] * normal[None, :]
+    uv = project(to_color.apply(mirrored), color)  # 4x2: x0y0, x1y0, x0y1, x1y1
+    from_x0, from_x1 = uv[[0, 2], 0].mean(), uv[[1, 3], 0].mean()
+    from_y0, from_y1 = uv[[0, 1], 1].mean(), uv[[2, 3], 1].mean()
+    cut = (x0 <= 1.0, y0 <= 1.0, x1 >= color.width - 1.0, y1 >= color.height - 1.0)
+    left_cut, right_cut = (cut[0], cut[2]) if from_x0 <= from_x1 else (cut[2], cut[0])
+    top_cut, bottom_cut = (cut[1], cut[3]) if from_y0 <= from_y1 else (cut[3], cut[1])
+    image = (max(0.0, float(uv[:, 0].min())), max(0.0, float(uv[:, 1].min())),
+             min(float(color.width), float(uv[:, 0].max())), min(float(color.height), float(uv[:, 1].max())))
+    return image, (left_cut, top_cut, right_cut, bottom_cut)
+
+
+def _holds(box: tuple[float, ...], u: float, v: float, color: Intrinsics) -> bool:
+    """Whether (u, v) lies in the box, a side of it on the image's border reaching past the border
+    (the point may project outside the picture, where the box is cut off)."""
+    x0 = -math.inf if box[0] <= 1.0 else box[0]
+    y0 = -math.inf if box[1] <= 1.0 else box[1]
+    x1 = math.inf if box[2] >= color.width - 1.0 else box[2]
+    y1 = math.inf if box[3] >= color.height - 1.0 else box[3]
+    return x0 <= u <= x1 and y0 <= v <= y1
+
+
+def mirror_images(
+    boxes: npt.NDArray[np.float64],
+    points_m: npt.NDArray[np.float64],
+    verdict: list[Verdict],
+    walls: WallSet,
+    registration: Registration,
+    cfg: ClassifyConfig,
+    kernel: bool = True,
+    candidates: npt.NDArray[np.bool_] | None = None,
+) -> dict[int, MirrorImage]:
+    """Unknown boxes (N, 4 color; among `candidates`, None: all) -> the real person whose image
+    across a wall each one is.
+
+    For every real detection with a point P and every wall it stands in front of (signed distance
+    s >= cfg.mirror_image_min_front_m), the image P' = P - 2 s n, which must project into the unknown
+    box; the line of sight to P' must meet that wall inside its extent (the extent rule's deciding
+    wall) or where the depth camera does not see (outside its image: the extent there is unknown).
+    The image's box is the person's box mirrored at their depth (`_image_box`); where the person's
+    box is cut off by the image's border, that side of the image's box is left to the unknown box.
+    Greedy by IoU (>= cfg.mirror_image_min_iou): a box is one image, a person has one per wall."""
+    unknown = [i for i, v in enumerate(verdict) if v == "unknown" and (candidates is None or candidates[i])]
+    real = [j for j, v in enumerate(verdict) if v == "real" and np.isfinite(points_m[j]).all()]
+    if not unknown or not real or len(walls) == 0:
+        return {}
+    to_color, color = registration.color_from_depth, registration.color_intrinsics
+    candidates: list[tuple[float, int, int, int, npt.NDArray[np.float64], float]] = []
+    for j in real:
+        point = points_m[j]
+        depth_m = float(to_color.apply(point)[2])
+        if depth_m <= 0:
+            continue
+        signed = walls.normals @ point + walls.offsets_m  # (K,)
+        for w in np.flatnonzero(signed >= cfg.mirror_image_min_front_m).tolist():
+            image = point - 2.0 * signed[w] * walls.normals[w]
+            image_color = to_color.apply(image)
+            if image_color[2] <= DEPTH_RANGE_M[0]:
+                continue
+            along = float(walls.normals[w] @ image)
+            crossing = image * (-walls.offsets_m[w] / along) if along != 0.0 else image
+            if judge(image[None], walls, cfg, kernel).deciding[0] != w and _seen_by_depth(crossing, registration):
+                continue  # the line of sight meets the wall outside its seen extent
+            u, v = project(image_color, color)
+            predicted, cut = _image_box(boxes[j], depth_m, walls.normals[w], float(walls.offsets_m[w]), registration)
+            for i in unknown:
+                box = tuple(float(c) for c in boxes[i])
+                if not _holds(box, u, v, color):
+                    continue
+                sides = tuple(box[k] if cut[k] else predicted[k] for k in range(4))
+                iou = _box_iou(sides, box)  # type: ignore[arg-type]
+                if iou >= cfg.mirror_image_min_iou:
+                    candidates.append((iou, i, j, w, image, float(signed[w])))
+    found: dict[int, MirrorImage] = {}
+    used: set[tuple[int, int]] = set()
+    for _, i, j, w, image, behind_m in sorted(candidates, key=lambda c: -c[0]):
+        if i in found or (j, w) in used:
+            continue
+        found[i] = MirrorImage(j, w, image, behind_m)
+        used.add((j, w))
+    return found
+
+
 def unknown_verdicts(count: int) -> Verdicts:
     """Verdicts for `count` detections that cannot be judged (no depth, no layout)."""
     return Verdicts(
@@ -831,6 +958,7 @@ def classify_frame(
     kernel: bool = True,
     layout: npt.NDArray[np.float32] | None = None,
     surfaces: WallSet | None = None,
+    image_candidates: npt.NDArray[np.bool_] | None = None,
 ) -> Verdicts:
     """One frame: (N, 4) color boxes, depth, planes -> Verdicts (track_id all -1).
 
@@ -843,6 +971,10 @@ def classify_frame(
     (cfg.no_depth_on_wall_fraction), and whose corners' lines of sight all meet one wall plane
     inside its extent, is on that wall, a mirror that returns no depth: `reflected`, plane that
     wall, margin and point unknown.
+    `image_candidates`: (N,) the boxes that cfg.mirror_image_check may explain as a real person's
+    mirror image if nothing else judged them (None: all); the stage leaves out boxes whose track was
+    judged in earlier frames (its fill carries that verdict: what the depth saw of this person beats
+    a coincidence of boxes).
 
     A box with too few valid depth points gets `unknown`; with no wall plane at all every box is
     `unknown` (nothing to be behind: no layout, no judgement)."""
@@ -936,6 +1068,11 @@ def classify_frame(
     for i in np.nonzero(on_wall)[0]:
         verdict[i] = verdict_inf[i] = "reflected"
         plane_index[i] = walls.plane_index[on_wall_row[i]]
+    if cfg.mirror_image_check and cfg.rule == "extent":
+        images = mirror_images(boxes, points, verdict, walls, registration, cfg, kernel, image_candidates)
+        for i, image in images.items():
+            verdict[i], margin_m[i], deciding[i] = "reflected", -image.behind_m, image.wall
+            plane_index[i], points[i], known[i] = walls.plane_index[image.wall], image.point_m, True
     reflected = np.array([v == "reflected" for v in verdict]) & known
     real = np.array([v == "real" for v in verdict])
     normals = np.where(deciding[:, None] >= 0, walls.normals[np.maximum(deciding, 0)], np.nan)

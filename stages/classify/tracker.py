@@ -97,6 +97,11 @@ class Tracker:
             self._next_id += 1
         return ids
 
+    def judged_before(self, track_ids: npt.NDArray[np.int32]) -> npt.NDArray[np.bool_]:
+        """(N,) whether each detection's track holds a known verdict from an earlier frame."""
+        by_id = {t.track_id: t for t in self._tracks}
+        return np.array([bool(by_id[t].verdicts) if t in by_id else False for t in track_ids.tolist()], bool)
+
     def judge(self, track_ids: npt.NDArray[np.int32], verdicts: Verdicts) -> Verdicts:
         """Record this frame's known verdicts (both rules) on their tracks, then per detection:
         with smooth_window > 1 the majority of its track's last known verdicts (ties keep this
