@@ -194,9 +194,10 @@ def test_classify_options_reach_the_config() -> None:
 
     default = classify_of()
     assert default.rule == "extent" and default.opening_check and default.framed_picture_border
-    assert default.clutter_check
-    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--no-framed-border", "--no-clutter-check")
+    assert default.clutter_check and default.mirror_image_check
+    chosen = classify_of("--rule", "infinite", "--no-opening-check", "--no-framed-border", "--no-clutter-check",
+                         "--no-mirror-image-check")
     assert chosen.rule == "infinite" and not chosen.opening_check and not chosen.framed_picture_border
-    assert not chosen.clutter_check
+    assert not chosen.clutter_check and not chosen.mirror_image_check
     planes = build_config(build_parser().parse_args(["run", "in", "--out", "out", "--no-clutter-check"])).planes
     assert planes is not None and not planes.fit_clutter

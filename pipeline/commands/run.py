@@ -41,6 +41,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="framed check: never let the top, left or right border of the picture close one side of "
                         "the region behind a person (a mirror cut off by the field of view), see "
                         "ClassifyConfig.framed_picture_border")
+    p.add_argument("--no-mirror-image-check", action="store_true",
+                   help="leave `unknown` a box without depth where a real person's mirror image across a wall "
+                        "falls, see ClassifyConfig.mirror_image_check")
     p.add_argument("--smooth-window", type=int, default=0,
                    help="smooth verdicts along each track over this many frames (majority); 0: off")
     p.add_argument("--no-track-fill", action="store_true",
@@ -98,7 +101,8 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
         classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window, track_fill=not args.no_track_fill,
                                   opening_check=not args.no_opening_check,
                                   framed_picture_border=not args.no_framed_border,
-                                  clutter_check=not args.no_clutter_check)
+                                  clutter_check=not args.no_clutter_check,
+                                  mirror_image_check=not args.no_mirror_image_check)
     rerun = RerunConfig(mode=args.rerun, point_budget=args.point_budget, heavy_every=args.rerun_heavy_every,
                         batch_frames=args.rerun_batch_frames)
     return PipelineConfig(decode=decode, detector=detector, layout=layout, planes=planes, classify=classify,

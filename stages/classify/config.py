@@ -197,16 +197,21 @@ class ClassifyConfig:
     pair_distance_m: float = 0.5
     """A reflected point mirrored across its plane pairs with a real detection this close."""
     mirror_image_check: bool = True
-    """A box still `unknown` (no depth of its own: beyond the depth camera's narrower field of view
-    at the color image's sides, or beyond its range) where a real person's mirror image across a
-    wall would be seen is that image: `reflected`, its point the mirror image, its pair that
-    person, its margin how far behind the wall the image is. The image is the person's point
-    mirrored across the wall (mirror_image_min_front_m in front of it), the line of sight to it
-    meeting the wall inside its extent or where the depth camera does not see; its box the
-    person's, scaled by the two depths, must overlap the unknown box by mirror_image_min_iou."""
+    """A box still `unknown` (no depth of its own: the color image's sides, beyond the depth
+    camera's narrower field of view, or beyond its range) where a real person's mirror image
+    across a wall falls is that image: `reflected`, its point the image, its pair that person, its
+    margin how far behind the wall the image is. The image is the person's point mirrored across
+    the wall (mirror_image_min_front_m in front of it), the line of sight to it meeting the wall
+    inside its extent or where the depth camera does not see; it must project into the box, and
+    the person's box mirrored at their depth must overlap it by mirror_image_min_iou. Only boxes
+    whose track has no verdict yet: a track judged by depth keeps its verdict (track_fill). Tuning
+    sets, reflections flagged: 808 95.9 -> 98.2 %, 606 91.8 -> 95.8, 1313 95.6 -> 97.0, 909 92.9 ->
+    93.7, 505 96.7 -> 97.6, 101 / 202 unchanged; real people flagged unchanged on all seven
+    (docs/classify_e2e.md, session 11)."""
     mirror_image_min_iou: float = 0.3
-    """Mirror-image check: IoU of the predicted image box (the real person's box height and width,
-    scaled by the depths, about the image point's projection) with the unknown box."""
+    """Mirror-image check: IoU of the image's predicted box with the unknown box. The prediction is
+    rough (the person's box edges put at their point's depth; a box cut off by an occluder): 0.4
+    flagged 808 96.2 % and 1313 95.9 % against 98.2 / 97.0 at 0.3, real people the same."""
     mirror_image_min_front_m: float = 0.3
     """Mirror-image check: the real person stands at least this far in front of the wall."""
     track: bool = True
