@@ -285,3 +285,27 @@ def test_a_tilted_wall_is_dropped_when_the_floor_says_where_up_is():
     assert ids(_upright_walls([upright, tilted, floor], PlanesConfig())) == ids([upright, floor])
     assert ids(_upright_walls([upright, tilted], PlanesConfig())) == ids([upright, tilted])  # no floor: up unknown
     assert ids(_upright_walls([upright, tilted, floor], PlanesConfig(wall_max_tilt_deg=30))) == ids([upright, tilted, floor])
+
+
+def test_a_clutter_plane_of_two_pieces_far_apart_is_two_surfaces_a_door_split_by_a_mirror_one() -> None:
+    # coplanar fronts of two pieces of furniture 2 m apart fit one plane, whose extent rectangle would
+    # span the room between them; they are two surfaces. A door whose full-height mirror cuts it
+    # into two strips a mirror's width apart stays one.
+    from stages.classify.scenes import render, wall_z
+    from stages.planes import _split_apart
+
+    intrinsics = Intrinsics.kinect2_depth()
+    cfg = PlanesConfig()
+    for quads, expected in (
+        ([wall_z(3.0, (-2.0, -1.2), (-1.0, 0.8)), wall_z(3.0, (1.0, 1.8), (-1.0, 0.8))], 2),
+        ([wall_z(3.0, (-0.5, -0.2), (-1.0, 0.8)), wall_z(3.0, (0.2, 0.5), (-1.0, 0.8))], 1),
+    ):
+        depth_mm, index = render(quads, intrinsics)
+        points = depth_to_points_m(depth_mm, intrinsics)
+        (plane,) = fit_planes(points, index >= 0, "clutter", cfg)
+        pieces = _split_apart(plane, points, cfg)
+        assert len(pieces) == expected
+        assert sum(p.pixels for p in pieces) == plane.pixels
+        if expected == 2:
+            xs = sorted((float(p.extent_m[:, 0].min()), float(p.extent_m[:, 0].max())) for p in pieces)
+            assert xs[0][1] < -1.1 and xs[1][0] > 0.9  # each extent is its own piece's

@@ -96,6 +96,13 @@ class PlanesConfig:
     and a "wall" fitted to a sliver where the wall meets the ceiling, tilted 27 deg, would otherwise
     stand full height across the room (seed 101's h05: a real person 0.45 m "behind" it)."""
 
+    clutter_split_gap_m: float = 1.0
+    """A clutter plane whose inlier pixels form pieces this far apart in the plane (the fronts of two
+    pieces of furniture that happen to be coplanar: a wardrobe's side and a chair's back across the
+    room) is one surface per group of pieces: its extent rectangle would otherwise span the room
+    between them, and a person seen there "within" it (seed 2525's h03, lying on a bed 4.4 m away).
+    The door around a mirror stays one surface: its pieces are a mirror's width apart."""
+
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
     a mirror that holds a person's image; a flat piece of a body or a chair's back is smaller."""
@@ -218,7 +225,9 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
-                found += _clutter_surfaces(fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg), found, cfg)
+                pieces = [piece for plane in fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
+                          for piece in _split_apart(plane, points_m, cfg)]
+                found += _clutter_surfaces(pieces, found, cfg)
             planes = fitted = tuple(found)
         last = (labels, planes)
         ms = (time.perf_counter() - start) * 1e3
@@ -237,6 +246,54 @@ def _upright_walls(planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
 def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> bool:
     """The plane's normal is within max_tilt_deg of horizontal (the plane within it of upright)."""
     return abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) <= np.sin(np.deg2rad(max_tilt_deg))
+
+
+def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesConfig) -> list[Plane]:
+    """The plane, or one plane per group of its pieces (8-connected inlier regions, closed over 2 px
+    dropouts) whose in-plane bounding rectangles are more than cfg.clutter_split_gap_m apart; a
+    group keeps the plane's normal and offset, its own pixels, centroid, RMS and extent."""
+    count, regions = cv2.connectedComponents(cv2.dilate(plane.mask.view(np.uint8), np.ones((5, 5), np.uint8)))
+    if count <= 2:
+        return [plane]
+    corners = np.asarray(plane.extent_m, np.float64)
+    axes = np.stack([corners[1] - corners[0], corners[3] - corners[0]])  # 2x3
+    axes /= np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-12)
+    masks, boxes = [], []
+    for region in range(1, count):
+        mask = plane.mask & (regions == region)
+        uv = (points_m[mask].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
+        if len(uv):
+            masks.append(mask)
+            boxes.append((uv[:, 0].min(), uv[:, 0].max(), uv[:, 1].min(), uv[:, 1].max()))
+    group = list(range(len(masks)))  # union-find by rectangle gap
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            i = group[i]
+        return i
+
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            gap_u = max(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1], 0.0)
+            gap_v = max(boxes[i][2] - boxes[j][3], boxes[j][2] - boxes[i][3], 0.0)
+            if math.hypot(gap_u, gap_v) <= cfg.clutter_split_gap_m:
+                group[root(i)] = root(j)
+    roots = sorted({root(i) for i in range(len(masks))})
+    if len(roots) <= 1:
+        return [plane]
+    split = []
+    for r in roots:
+        mask = np.logical_or.reduce([masks[i] for i in range(len(masks)) if root(i) == r])
+        if np.count_nonzero(mask) < cfg.min_plane_pixels:
+            continue
+        points = points_m[mask].astype(np.float64)  # Nx3
+        uv = (points - plane.center_m) @ axes.T
+        u0, u1, v0, v1 = uv[:, 0].min(), uv[:, 0].max(), uv[:, 1].min(), uv[:, 1].max()
+        extent = plane.center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes  # 4x3
+        rms = float(np.sqrt(np.mean((points @ plane.normal + plane.offset_m) ** 2)))
+        split.append(replace(plane, center_m=points.mean(axis=0), pixels=len(points), rms_m=rms, mask=mask,
+                             extent_m=extent))
+    return sorted(split, key=lambda q: -q.pixels)
 
 
 def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
