@@ -33,6 +33,7 @@ from recordings.frame import (
 from recordings.geometry import project, up_direction
 from recordings.registration import DEPTH_RANGE_M, Registration, window_stride
 from stages.classify.config import ClassifyConfig
+from stages.classify.tracker import box_iou
 from stages.classify.kernels import (
     box_reference_point,
     connects_in_front,
@@ -444,15 +445,6 @@ class MirrorImage:
     behind_m: float  # how far behind the wall the image is (the person's distance in front of it)
 
 
-def _box_iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
-    width = min(a[2], b[2]) - max(a[0], b[0])
-    height = min(a[3], b[3]) - max(a[1], b[1])
-    if width <= 0 or height <= 0:
-        return 0.0
-    inter = width * height
-    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
-
-
 def _seen_by_depth(point_m: npt.NDArray[np.float64], registration: Registration) -> bool:
     """Whether the depth camera's image holds this point's projection (depth camera frame)."""
     if point_m[2] <= 0:
@@ -523,7 +515,7 @@ def mirror_images(
     if not unknown or not real or len(walls) == 0:
         return {}
     to_color, color = registration.color_from_depth, registration.color_intrinsics
-    candidates: list[tuple[float, int, int, int, npt.NDArray[np.float64], float]] = []
+    matches: list[tuple[float, int, int, int, npt.NDArray[np.float64], float]] = []
     for j in real:
         point = points_m[j]
         depth_m = float(to_color.apply(point)[2])
@@ -545,13 +537,13 @@ def mirror_images(
                 box = tuple(float(c) for c in boxes[i])
                 if not _holds(box, u, v, color):
                     continue
-                sides = tuple(box[k] if cut[k] else predicted[k] for k in range(4))
-                iou = _box_iou(sides, box)  # type: ignore[arg-type]
+                sides = [box[k] if cut[k] else predicted[k] for k in range(4)]
+                iou = float(box_iou(np.array(sides), boxes[i])[0, 0])
                 if iou >= cfg.mirror_image_min_iou:
-                    candidates.append((iou, i, j, w, image, float(signed[w])))
+                    matches.append((iou, i, j, w, image, float(signed[w])))
     found: dict[int, MirrorImage] = {}
     used: set[tuple[int, int]] = set()
-    for _, i, j, w, image, behind_m in sorted(candidates, key=lambda c: -c[0]):
+    for _, i, j, w, image, behind_m in sorted(matches, key=lambda c: -c[0]):
         if i in found or (j, w) in used:
             continue
         found[i] = MirrorImage(j, w, image, behind_m)

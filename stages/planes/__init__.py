@@ -225,8 +225,8 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
-                pieces = [piece for plane in fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
-                          for piece in _split_apart(plane, points_m, cfg)]
+                surfaces = _clutter_surfaces(fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg), found, cfg)
+                pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
                 found += _clutter_surfaces(pieces, found, cfg)
             planes = fitted = tuple(found)
         last = (labels, planes)
@@ -252,47 +252,51 @@ def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesCon
     """The plane, or one plane per group of its pieces (8-connected inlier regions, closed over 2 px
     dropouts) whose in-plane bounding rectangles are more than cfg.clutter_split_gap_m apart; a
     group keeps the plane's normal and offset, its own pixels, centroid, RMS and extent."""
-    count, regions = cv2.connectedComponents(cv2.dilate(plane.mask.view(np.uint8), np.ones((5, 5), np.uint8)))
+    x, y, width, height = cv2.boundingRect(plane.mask.view(np.uint8))
+    crop = plane.mask[y:y + height, x:x + width]  # the inliers' bounding box
+    count, regions = cv2.connectedComponents(cv2.dilate(crop.view(np.uint8), np.ones((5, 5), np.uint8)))
     if count <= 2:
         return [plane]
     corners = np.asarray(plane.extent_m, np.float64)
     axes = np.stack([corners[1] - corners[0], corners[3] - corners[0]])  # 2x3
     axes /= np.maximum(np.linalg.norm(axes, axis=1, keepdims=True), 1e-12)
-    masks, boxes = [], []
-    for region in range(1, count):
-        mask = plane.mask & (regions == region)
-        uv = (points_m[mask].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
-        if len(uv):
-            masks.append(mask)
-            boxes.append((uv[:, 0].min(), uv[:, 0].max(), uv[:, 1].min(), uv[:, 1].max()))
-    group = list(range(len(masks)))  # union-find by rectangle gap
+    window = (slice(y, y + height), slice(x, x + width))
+    points = points_m[window][crop].astype(np.float64)  # Nx3, the inliers in row-major order
+    uv = (points - plane.center_m) @ axes.T  # Nx2
+    piece = regions[crop]  # N, region of each inlier
+    order = np.argsort(piece, kind="stable")
+    present, starts = np.unique(piece[order], return_index=True)  # R
+    lo = np.minimum.reduceat(uv[order], starts, axis=0)  # Rx2
+    hi = np.maximum.reduceat(uv[order], starts, axis=0)
+    piece = np.searchsorted(present, piece)  # N, 0..R-1
+    group = list(range(len(present)))  # union-find of pieces closer than the gap
 
     def root(i: int) -> int:
         while group[i] != i:
             i = group[i]
         return i
 
-    for i in range(len(boxes)):
-        for j in range(i + 1, len(boxes)):
-            gap_u = max(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1], 0.0)
-            gap_v = max(boxes[i][2] - boxes[j][3], boxes[j][2] - boxes[i][3], 0.0)
-            if math.hypot(gap_u, gap_v) <= cfg.clutter_split_gap_m:
+    for i in range(len(present)):
+        for j in range(i + 1, len(present)):
+            gap = np.maximum(np.maximum(lo[i] - hi[j], lo[j] - hi[i]), 0.0)
+            if math.hypot(gap[0], gap[1]) <= cfg.clutter_split_gap_m:
                 group[root(i)] = root(j)
-    roots = sorted({root(i) for i in range(len(masks))})
-    if len(roots) <= 1:
+    of_piece = np.array([root(i) for i in range(len(present))])
+    if len(set(of_piece.tolist())) <= 1:
         return [plane]
+    of_point = of_piece[piece]  # N
     split = []
-    for r in roots:
-        mask = np.logical_or.reduce([masks[i] for i in range(len(masks)) if root(i) == r])
-        if np.count_nonzero(mask) < cfg.min_plane_pixels:
+    for g in sorted(set(of_piece.tolist())):
+        chosen = of_point == g
+        if np.count_nonzero(chosen) < cfg.min_plane_pixels:
             continue
-        points = points_m[mask].astype(np.float64)  # Nx3
-        uv = (points - plane.center_m) @ axes.T
-        u0, u1, v0, v1 = uv[:, 0].min(), uv[:, 0].max(), uv[:, 1].min(), uv[:, 1].max()
+        mask = np.zeros_like(plane.mask)
+        mask[window][crop] = chosen
+        group_points, (u0, v0), (u1, v1) = points[chosen], uv[chosen].min(axis=0), uv[chosen].max(axis=0)
         extent = plane.center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes  # 4x3
-        rms = float(np.sqrt(np.mean((points @ plane.normal + plane.offset_m) ** 2)))
-        split.append(replace(plane, center_m=points.mean(axis=0), pixels=len(points), rms_m=rms, mask=mask,
-                             extent_m=extent))
+        rms = float(np.sqrt(np.mean((group_points @ plane.normal + plane.offset_m) ** 2)))
+        split.append(replace(plane, center_m=group_points.mean(axis=0), pixels=len(group_points), rms_m=rms,
+                             mask=mask, extent_m=extent))
     return sorted(split, key=lambda q: -q.pixels)
 
 
