@@ -454,6 +454,13 @@ def _seen_by_depth(point_m: npt.NDArray[np.float64], registration: Registration)
     return bool(0 <= u < d.width and 0 <= v < d.height)
 
 
+def _cut_sides(box: npt.NDArray[np.floating], color: Intrinsics) -> tuple[bool, bool, bool, bool]:
+    """Per side of a color box (x0, y0, x1, y1), whether it lies on the image's border (the box is
+    cut off there)."""
+    return (float(box[0]) <= 1.0, float(box[1]) <= 1.0, float(box[2]) >= color.width - 1.0,
+            float(box[3]) >= color.height - 1.0)
+
+
 def _image_box(
     box: npt.NDArray[np.float64], depth_m: float, normal: npt.NDArray[np.float64], offset_m: float,
     registration: Registration,
@@ -463,16 +470,14 @@ def _image_box(
     clipped to the color image, and per side whether the person's box was cut off by the image's
     border there (the image's extent on that side is then unknown). A mirror flips left and right:
     each side of the image's box comes from the person's side that projects there."""
-    color, to_color = registration.color_intrinsics, registration.color_from_depth
-    x0, y0, x1, y1 = (float(c) for c in box)
-    corners = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]])
-    rays = np.column_stack([(corners[:, 0] - color.cx) / color.fx, (corners[:, 1] - color.cy) / color.fy, np.ones(4)])
-    in_depth = to_color.inverse().apply(rays * depth_m)  # 4x3
+    color = registration.color_intrinsics
+    center, directions = registration.color_corner_rays(box)  # x0y0, x1y0, x0y1, x1y1
+    in_depth = center + depth_m * directions  # 4x3: the corners at the person's depth (color frame z)
     mirrored = in_depth - 2.0 * (in_depth @ normal + offset_m)[:, None] * normal[None, :]
-    uv = project(to_color.apply(mirrored), color)  # 4x2: x0y0, x1y0, x0y1, x1y1
+    uv = project(registration.color_from_depth.apply(mirrored), color)  # 4x2
     from_x0, from_x1 = uv[[0, 2], 0].mean(), uv[[1, 3], 0].mean()
     from_y0, from_y1 = uv[[0, 1], 1].mean(), uv[[2, 3], 1].mean()
-    cut = (x0 <= 1.0, y0 <= 1.0, x1 >= color.width - 1.0, y1 >= color.height - 1.0)
+    cut = _cut_sides(box, color)
     left_cut, right_cut = (cut[0], cut[2]) if from_x0 <= from_x1 else (cut[2], cut[0])
     top_cut, bottom_cut = (cut[1], cut[3]) if from_y0 <= from_y1 else (cut[3], cut[1])
     image = (max(0.0, float(uv[:, 0].min())), max(0.0, float(uv[:, 1].min())),
@@ -480,13 +485,12 @@ def _image_box(
     return image, (left_cut, top_cut, right_cut, bottom_cut)
 
 
-def _holds(box: tuple[float, ...], u: float, v: float, color: Intrinsics) -> bool:
+def _holds(box: npt.NDArray[np.floating], u: float, v: float, color: Intrinsics) -> bool:
     """Whether (u, v) lies in the box, a side of it on the image's border reaching past the border
     (the point may project outside the picture, where the box is cut off)."""
-    x0 = -math.inf if box[0] <= 1.0 else box[0]
-    y0 = -math.inf if box[1] <= 1.0 else box[1]
-    x1 = math.inf if box[2] >= color.width - 1.0 else box[2]
-    y1 = math.inf if box[3] >= color.height - 1.0 else box[3]
+    cut = _cut_sides(box, color)
+    x0, y0 = (-math.inf if cut[0] else float(box[0])), (-math.inf if cut[1] else float(box[1]))
+    x1, y1 = (math.inf if cut[2] else float(box[2])), (math.inf if cut[3] else float(box[3]))
     return x0 <= u <= x1 and y0 <= v <= y1
 
 
@@ -534,10 +538,10 @@ def mirror_images(
             u, v = project(image_color, color)
             predicted, cut = _image_box(boxes[j], depth_m, walls.normals[w], float(walls.offsets_m[w]), registration)
             for i in unknown:
-                box = tuple(float(c) for c in boxes[i])
+                box = boxes[i]
                 if not _holds(box, u, v, color):
                     continue
-                sides = [box[k] if cut[k] else predicted[k] for k in range(4)]
+                sides = [float(box[k]) if cut[k] else predicted[k] for k in range(4)]
                 iou = float(box_iou(np.array(sides), boxes[i])[0, 0])
                 if iou >= cfg.mirror_image_min_iou:
                     matches.append((iou, i, j, w, image, float(signed[w])))
