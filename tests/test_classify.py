@@ -257,6 +257,21 @@ def test_a_box_without_depth_in_a_wardrobe_door_is_a_reflection() -> None:
     assert verdicts_of(beside, CLUTTER).verdict == ("unknown",)
 
 
+def test_a_wardrobe_mirror_half_hidden_by_a_real_person_looks_past_them() -> None:
+    # a narrow mirror in the door shows a room beyond the sensor's range; a real person at z 2.2
+    # stands in front of the door and hides the door's strip right of the mirror in the
+    # reflection's box: without the door's pixels, the nearest surface in that box is the real
+    # person, not anything behind the door
+    door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.08, 0.08), (-0.7, 0.9)))
+    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
+    scene = beyond_range(build_scene(room + door, [[0], list(range(2, 2 + len(door)))],
+                                     [(0.0, 0.1, 4.8), (0.295, 0.1, 2.2)]))
+    v = verdicts_of(scene, CLUTTER)
+    assert v.verdict == ("reflected", "real") and v.plane_index[0] == 1
+    alone = dataclasses.replace(CLUTTER, claim_overlaps=False)
+    assert verdicts_of(scene, alone).verdict == ("real", "real")
+
+
 def test_a_person_behind_a_counter_rises_above_it_and_is_real() -> None:
     # a 1 m high counter front at z 2 and a person standing behind it: behind the surface, but their
     # box reaches above it, so it does not hold them
@@ -348,7 +363,7 @@ def frame_walk(depth: np.ndarray, jump_steps: float, plug: bool) -> int:
     rays = np.zeros((*depth.shape, 3), np.float32)
     rays[..., 2] = 1.0
     front = np.array([0.0, 0.0, -1.0, 2.97, 0.0])  # in front of the person: nearer than 2.97 m
-    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug)[0]
+    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug, False)[0]
 
 
 def test_a_frame_bar_a_few_cm_in_front_of_the_reflection_beside_it_closes_the_region() -> None:
@@ -395,21 +410,26 @@ def pitched(quad: Quad, down_deg: float) -> Quad:
                 quad.half_u_m, quad.half_v_m, quad.label)
 
 
-def pitched_mirror_scene(down_deg: float) -> Scene:
-    """A camera 1.8 m above the floor pitched down by down_deg; a free-standing mirror 2.5 m ahead (a
-    0.6 x 1.2 m glass in a 5 cm frame, its bottom 0.55 m above the floor) and the image of a person
-    standing 0.25 m behind the glass; the room behind: a wall at 6 m, the floor."""
-    x, y0, y1, e = 0.3, -0.05, 1.15, 0.05  # the glass' half width, its top and bottom (y down), the bar
-    level = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.8)), floor_y(1.8, (-4.0, 4.0), (0.5, 6.0)),
-             wall_z(2.5, (-x - e, x + e), (y0 - e, y0), "other"), wall_z(2.5, (-x - e, x + e), (y1, y1 + e), "other"),
-             wall_z(2.5, (-x - e, -x), (y0, y1), "other"), wall_z(2.5, (x, x + e), (y0, y1), "other")]
-    person = cuboid((0.0, 0.95, 2.9), PERSON_SIZE_M, "other")  # standing on the floor, its face at 2.75
+def pitched_mirror_scene(down_deg: float, mirror_z_m: float = 2.5, glass_y_m: tuple[float, float] = (-0.05, 1.15),
+                         center_x_m: float = 0.0, person_z_m: float = 2.9, with_frame: bool = True) -> Scene:
+    """A camera 1.8 m above the floor pitched down by down_deg; a free-standing mirror mirror_z_m
+    ahead (a 0.6 m wide glass, top and bottom at glass_y_m (y down, from the camera's height), in a
+    5 cm frame; by default 1.2 m high, its bottom 0.55 m above the floor) and the image of a person
+    standing behind the glass (the cuboid's centre person_z_m, straight behind the glass' middle);
+    the room behind: a wall at 6 m, the floor."""
+    (y0, y1), x, e, m = glass_y_m, 0.3, 0.05, center_x_m  # the glass' top, bottom and half width, the bar
+    frame = [wall_z(mirror_z_m, (m - x - e, m + x + e), (y0 - e, y0), "other"),
+             wall_z(mirror_z_m, (m - x - e, m + x + e), (y1, y1 + e), "other"),
+             wall_z(mirror_z_m, (m - x - e, m - x), (y0, y1), "other"), wall_z(mirror_z_m, (m + x, m + x + e), (y0, y1), "other")]
+    level = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.8)), floor_y(1.8, (-4.0, 4.0), (0.5, 6.0)), *(frame if with_frame else [])]
+    person_m = (m * person_z_m / mirror_z_m, 0.95, person_z_m)  # standing on the floor
+    person = cuboid(person_m, PERSON_SIZE_M, "other")
     quads = [pitched(q, down_deg) for q in level + person]
     depth = Intrinsics.kinect2_depth()
     color, color_from_depth = Intrinsics.kinect2_color(), Transform.kinect2_color_from_depth()
     depth_mm, index = render(quads, depth)
     planes = tuple(plane_of(quads, group, depth_mm, index, depth) for group in ([0], [1]))
-    corners = cuboid_corners((0.0, 0.95, 2.9), PERSON_SIZE_M) @ pitch(down_deg).T
+    corners = cuboid_corners(person_m, PERSON_SIZE_M) @ pitch(down_deg).T
     boxes = color_box(corners, color, color_from_depth)[None]
     return Scene(depth_mm, planes, boxes, depth, color, color_from_depth)
 
@@ -426,6 +446,29 @@ def test_a_mirror_seen_from_a_camera_pitched_down_is_closed_by_its_bottom_bar() 
     level_depth = dataclasses.replace(CFG, framed_upright_plane=False)
     assert verdicts_of(scene, level_depth).verdict == ("real",)
     assert verdicts_of(pitched_mirror_scene(0.0), level_depth).verdict == ("reflected",)  # a level camera
+
+
+def test_a_near_mirror_cut_off_by_the_bottom_of_the_picture_is_closed_by_the_border() -> None:
+    # a tall free-standing mirror 1.3 m ahead of a camera pitched down 20 degrees: its bottom bar (5
+    # cm above the floor) lies below the picture, whose bottom rows see the floor through the glass;
+    # the top and side bars close the rest
+    near = dict(mirror_z_m=1.3, glass_y_m=(-0.1, 1.75), person_z_m=1.9)
+    scene = pitched_mirror_scene(20.0, **near)
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_picture_bottom=False)).verdict == ("real",)
+    # the same person standing there in the open room, their feet below the picture
+    assert verdicts_of(pitched_mirror_scene(20.0, **near, with_frame=False)).verdict == ("real",)
+    # the mirror off to the right, its right bar beyond the picture too: a corner closes two sides
+    corner = pitched_mirror_scene(20.0, **near, center_x_m=0.75)
+    assert verdicts_of(corner).verdict == ("reflected",)
+    assert verdicts_of(corner, dataclasses.replace(CFG, framed_picture_corner=False)).verdict == ("real",)
+    assert verdicts_of(pitched_mirror_scene(20.0, **near, center_x_m=0.75, with_frame=False)).verdict == ("real",)
+    # farther right, the reflection's box lies mostly beyond the depth camera's view (it sees 43 %
+    # of it): a corner closes the region only for a box the depth sees at least half of
+    beyond = pitched_mirror_scene(20.0, **near, center_x_m=1.0)
+    assert verdicts_of(beyond).verdict == ("real",)
+    assert verdicts_of(beyond, dataclasses.replace(CFG, framed_min_seen_fraction=0.0)).verdict == ("reflected",)
 
 
 def test_a_mirror_cut_off_by_the_top_of_the_picture_is_closed_by_the_border() -> None:

@@ -309,3 +309,32 @@ def test_a_clutter_plane_of_two_pieces_far_apart_is_two_surfaces_a_door_split_by
         if expected == 2:
             xs = sorted((float(p.extent_m[:, 0].min()), float(p.extent_m[:, 0].max())) for p in pieces)
             assert xs[0][1] < -1.1 and xs[1][0] > 0.9  # each extent is its own piece's
+
+
+def test_a_door_with_a_mirror_off_its_middle_keeps_its_corners_in_its_extent() -> None:
+    # the inliers of a door around a mirror set off its middle have principal axes turned off the
+    # upright: the rectangle along them cuts off the door's corners, where a reflection's box reaches;
+    # along the room's upright the extent is the door
+    from stages.classify.scenes import Quad, render, wall_z
+
+    x0, x1, y0, y1 = -1.8, -0.6, -0.8, 1.2  # the door (y down, the floor at 1.2)
+    hx0, hx1, hy0, hy1 = -1.65, -1.25, -0.65, 0.55  # the mirror, up and to the left of its middle
+    door = [wall_z(3.0, (x0, x1), (y0, hy0), "other"), wall_z(3.0, (x0, x1), (hy1, y1), "other"),
+            wall_z(3.0, (x0, hx0), (hy0, hy1), "other"), wall_z(3.0, (hx1, x1), (hy0, hy1), "other")]
+    quads = [wall_z(5.0, (-4.0, 4.0), (-1.5, 1.2)), Quad((0.0, 1.2, 3.0), (1, 0, 0), (0, 0, 1), 4.0, 2.5, "floor"),
+             *door]
+    depth_mm, index = render(quads, K)
+    code = {"wall": 1, "floor": 2, "other": 0}
+    labels = np.vectorize(lambda i: code[quads[i].label] if i >= 0 else 0)(index).astype(np.uint8)
+    frame = frame_of(depth_mm, one_hot_layout(labels))
+
+    def door_extent(cfg: PlanesConfig) -> np.ndarray:
+        (plane,) = [p for p in next(fit_planes_stage(iter([frame]), cfg)).planes if p.label == "clutter"]
+        return np.asarray(plane.extent_m)[:, :2]  # x, y of the four corners
+
+    def missed_m(extent: np.ndarray) -> float:  # how far the farthest door corner is from the extent's
+        corners = np.array([[x, y] for x in (x0, x1) for y in (y0, y1)])
+        return float(max(np.min(np.linalg.norm(extent - c, axis=1)) for c in corners))
+
+    assert missed_m(door_extent(CFG)) < 0.03
+    assert missed_m(door_extent(PlanesConfig(clutter_upright_extent=False))) > 0.05

@@ -36,7 +36,10 @@ class ClassifyConfig:
     """Two overlapping boxes whose reference points are one surface (within mode_half_width_m in
     depth): the box where it is the larger share of the pixels keeps it; the other looks past it,
     leaving out those pixels of the first box (a reflection seen past the real person in front of the
-    mirror, a person behind another). If nothing is left, its first reference point stands."""
+    mirror, a person behind another). If nothing is left, its first reference point stands. The
+    clutter check's second look (without the surface's pixels) looks past an overlapping box's
+    person too: a real person in front of a wardrobe door hiding part of its mirror is not what the
+    mirror shows (seed 5757's h07, session 12)."""
     min_points: int = 30
     """Fewer valid depth points than this in the box (or in its near mode) -> `unknown`."""
     bin_m: float = 0.05
@@ -136,12 +139,34 @@ class ClassifyConfig:
     framed_picture_border: bool = True
     """Framed check: the top, left or right border of the picture may close one side of the region
     in place of the frame (a tall or near mirror cut off by the field of view: the frame closes the
-    other three sides), never the bottom (a person's own floor leads there). Straight paths from the
+    other three sides); the bottom too with framed_picture_bottom. Straight paths from the
     person that meet no jump to a nearer surface rule the frame out before any walk (a real person's
-    background leads on over the walls), and a walk that reaches two borders stops: the open room.
-    Seeds 101 / 202 / 505 / 606: reflections flagged +10.7 / 0 / 0 / +21.4 points, real people
-    flagged +2 / 0 / 0 / +1 (a person seen through a doorway cut off by the top of the picture with
-    a table in front of their legs; a real person whose box reaches into a mirror beside them)."""
+    background leads on over the walls), and a walk that reaches two borders stops: the open room
+    (but a bottom corner, framed_picture_corner). Seeds 101 / 202 / 505 / 606: reflections flagged
+    +10.7 / 0 / 0 / +21.4 points, real people flagged +2 / 0 / 0 / +1 (a person seen through a
+    doorway cut off by the top of the picture with a table in front of their legs; a real person
+    whose box reaches into a mirror beside them)."""
+    framed_picture_bottom: bool = True
+    """Framed check, with framed_picture_border: the bottom border of the picture may close the
+    region as well. A free-standing mirror close to a camera pitched down stands with its bottom bar
+    below the picture, whose bottom rows see the reflected floor through the glass; a vertical
+    mirror maps the floor onto itself, so that floor is at the real floor's depth and only the bars
+    and the border close it. (Session 6 kept the bottom open because a person's own floor leads
+    there; the floor leads on to the picture's sides as well, and a walk reaching two borders stops.)
+    Seed 3535 (looked at, session 12): reflections flagged 52.4 -> 70.2 %; the ten tuning sets
+    unchanged to the detection."""
+    framed_picture_corner: bool = True
+    """Framed check, with framed_picture_bottom: the bottom and one side of the picture may close
+    the region together (the mirror cut off at a bottom corner of the picture: its top bar and one
+    side bar close the rest), for a box the depth camera sees enough of (framed_min_seen_fraction).
+    Not the top corners: a real person's wall runs on to the top or a side of the picture, and with
+    furniture in front and at one side closes like a frame (seed 606: 97 real people flagged with
+    any two adjacent borders). Seed 3535: 70.2 -> 89.7 % (docs/classify_e2e.md, session 12)."""
+    framed_min_seen_fraction: float = 0.5
+    """Framed check, framed_picture_corner: only for a box the depth camera sees at least this much
+    of (its depth window over its whole area in depth pixels, session 12). A person at the side of
+    the color image, beyond the depth camera's narrower view, shows the depth only a strip, whose
+    region is the room at the picture's corner (seeds 101 and 3535: 2 and 1 real people flagged)."""
     framed_through_no_depth: bool = True
     """Framed check: pixels without depth belong to the region behind the person (a reflected room
     beyond the sensor's 4.5 m returns nothing, yet lies behind the mirror); the frame is what is

@@ -747,6 +747,14 @@ def window_area(window: tuple[int, int, int, int] | None) -> int:
     return 0 if window is None else (window[1] - window[0]) * (window[3] - window[2])
 
 
+def box_depth_area(box: npt.NDArray[np.floating], registration: Registration) -> float:
+    """A color box's area in depth pixels (the two cameras' focal lengths), whether or not the depth
+    image covers it: a box past the side of the depth camera's narrower view keeps its size."""
+    color, depth = registration.color_intrinsics, registration.depth_intrinsics
+    x0, y0, x1, y1 = (float(b) for b in box)
+    return max(x1 - x0, 0.0) * max(y1 - y0, 0.0) * depth.fx * depth.fy / (color.fx * color.fy)
+
+
 def _seed_pixel(point_m: npt.NDArray[np.float64], registration: Registration) -> tuple[int, int] | None:
     """The depth pixel (row, col) a depth-frame point projects to; None if behind or outside."""
     di = registration.depth_intrinsics
@@ -786,6 +794,7 @@ def framed_margin_m(
     cfg: ClassifyConfig,
     min_pixels: int = 1,
     up: npt.NDArray[np.float64] | None = None,
+    corner: bool = True,
 ) -> float | None:
     """cfg.framed_check for one reference point: how far the frame stands in front of the person
     (its mean depth less that of the person's plane at its pixels; negative) when the region behind
@@ -794,13 +803,16 @@ def framed_margin_m(
     (cfg.framed_upright_plane, given the room's `up`): upright through the point, facing the camera,
     so a frame's bottom bar, deeper than its top on a tilted camera, is judged where it stands; else
     the plane of constant depth. A region under `min_pixels` (the person's own minimal support: a
-    speck of a body cut out by nearer furniture) is no mirror."""
+    speck of a body cut out by nearer furniture) is no mirror. `corner`: cfg.framed_picture_corner
+    holds for this box."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
     z = float(point_m[2])
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
     open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
+    if cfg.framed_picture_border and cfg.framed_picture_bottom:
+        open_borders |= 0b0010
     front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
     if cfg.framed_upright_plane and up is not None:
         toward = -point_m + float(point_m @ up) * up  # horizontal, from the point toward the camera
@@ -812,12 +824,14 @@ def framed_margin_m(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, registration.rays, front, max_pixels, open_borders,
         cfg.framed_through_no_depth, cfg.framed_jump_steps, cfg.framed_plug_no_depth,
+        cfg.framed_picture_border and cfg.framed_picture_corner and corner,
     )
     if status != 1 or pixels < min_pixels:
         return None
     closed = sides == 0b1111 and border * 10 <= nearer
-    if not closed and edges & open_borders and edges & (edges - 1) == 0:
-        # one border of the picture stands in for the side of the frame cut off by the field of view
+    if not closed and edges and edges & ~open_borders == 0:
+        # a border of the picture (two at a corner) stands in for the sides of the frame cut off by
+        # the field of view (the kernel has checked which borders may be reached together)
         closed = (sides | edges) == 0b1111
     if not closed:
         return None
@@ -879,8 +893,12 @@ def _judge_in_surfaces(
                 mask = planes[index].mask
                 if mask is not None and mask.shape == surfaces_excluded.shape:
                     surfaces_excluded |= mask
-        point = (_kernel_point if kernel else _numpy_point)(
-            depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
+        find_point = _kernel_point if kernel else _numpy_point
+        point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
+        owner = _overlapping_owner(point, i, boxes, points, known, cfg.mode_half_width_m) if cfg.claim_overlaps else None
+        if owner is not None:  # without the door, the near mode is a person in front: look past them
+            point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg,
+                               (boxes[owner], float(points[owner, 2])))[0]
         if not np.isfinite(point).all():
             row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg)
             if row is not None:  # the "person" was the door, around a mirror that returns nothing
@@ -892,6 +910,24 @@ def _judge_in_surfaces(
         if behind.reflected[0] and row in holding:
             verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
             plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+
+
+def _overlapping_owner(
+    point_m: npt.NDArray[np.float64], i: int, boxes: npt.NDArray[np.float64], points: npt.NDArray[np.float64],
+    known: npt.NDArray[np.bool_], half_width_m: float,
+) -> int | None:
+    """Another box overlapping box i whose own reference point lies within half_width_m of point_m
+    in depth (the surface box i found is that person's), or None."""
+    if not np.isfinite(point_m).all():
+        return None
+    a = boxes[i]
+    for j in np.flatnonzero(known).tolist():
+        b = boxes[j]
+        if j == i or min(a[2], b[2]) <= max(a[0], b[0]) or min(a[3], b[3]) <= max(a[1], b[1]):
+            continue
+        if abs(float(points[j, 2]) - float(point_m[2])) <= half_width_m:
+            return j
+    return None
 
 
 def _door_without_depth(
@@ -1049,7 +1085,9 @@ def classify_frame(
             if verdict[i] == "real":
                 area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
-                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up)
+                # a corner of the picture may close the region only for a box the depth camera sees
+                seen = area >= cfg.framed_min_seen_fraction * box_depth_area(boxes[i], registration)
+                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
     if cfg.clutter_check and cfg.rule == "extent":

@@ -103,6 +103,17 @@ class PlanesConfig:
     between them, and a person seen there "within" it (seed 2525's h03, lying on a bed 4.4 m away).
     The door around a mirror stays one surface: its pieces are a mirror's width apart."""
 
+    clutter_upright_extent: bool = True
+    """A clutter plane's extent is its inliers' rectangle along the room's horizontal and upright
+    directions in the plane (furniture fronts stand upright; up from the floor or ceiling fitted in
+    the same frame), not along the inliers' principal axes, which a mirror set off a door's middle
+    turns by several degrees: the rectangle along them cut off a door's lower corner, where the
+    reflection's box reached (seed 5757's h07). Session 12, tuning sets (reflections flagged / real
+    people flagged): 2525 92.9 / 0.7 -> 95.6 / 0.3 %, 5757 96.1 / 0.6 -> 97.2 / 0.5 %, 606 95.8 / 0.4
+    -> 96.2 / 0.3 %; 202 97.2 -> 92.9 %, 101 97.3 -> 96.3 %, 1313 97.0 -> 96.6 % (202's h02: a
+    duplicate box of a reflection reaching 8 cm past the door, which the turned rectangle held by
+    chance); the others unchanged."""
+
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
     a mirror that holds a person's image; a flat piece of a body or a chair's back is smaller."""
@@ -225,7 +236,11 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
-                surfaces = _clutter_surfaces(fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg), found, cfg)
+                clutter = fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
+                if cfg.clutter_upright_extent:
+                    up = up_direction(found)
+                    clutter = [_upright_extent(p, points_m, up) for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
+                surfaces = _clutter_surfaces(clutter, found, cfg)
                 pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
                 found += _clutter_surfaces(pieces, found, cfg)
             planes = fitted = tuple(found)
@@ -246,6 +261,24 @@ def _upright_walls(planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
 def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> bool:
     """The plane's normal is within max_tilt_deg of horizontal (the plane within it of upright)."""
     return abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) <= np.sin(np.deg2rad(max_tilt_deg))
+
+
+def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDArray[np.float64]) -> Plane:
+    """The plane with its extent the rectangle of its inliers along the horizontal and the upright
+    directions in the plane (`up`, the room's), not along their principal axes: a door's inliers
+    around a mirror set off its middle have principal axes a few degrees off the upright, and the
+    rectangle along them cuts off the door's corners."""
+    normal = np.asarray(plane.normal, np.float64)
+    across = np.cross(up, normal)
+    length = float(np.linalg.norm(across))
+    if length < 1e-6:  # a horizontal plane: its own axes stand
+        return plane
+    across /= length
+    axes = np.stack([across, np.cross(normal, across)])  # 2x3: horizontal, upright in the plane
+    uv = (points_m[plane.mask].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
+    (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
+    extent = plane.center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes  # 4x3
+    return replace(plane, extent_m=extent)
 
 
 def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesConfig) -> list[Plane]:
