@@ -260,12 +260,13 @@ def test_a_box_without_depth_in_a_wardrobe_door_is_a_reflection() -> None:
 def test_a_wardrobe_mirror_half_hidden_by_a_real_person_looks_past_them() -> None:
     # a narrow mirror in the door shows a room beyond the sensor's range; a real person at z 2.2
     # stands in front of the door and hides the door's strip right of the mirror in the
-    # reflection's box: without the door's pixels, the nearest surface in that box is the real
-    # person, not anything behind the door
+    # reflection's box, and part of the mirror: without the door's pixels, the nearest surface in
+    # that box is the real person, not anything behind the door; and the box's window mostly
+    # returns no depth only without the person's pixels
     door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.08, 0.08), (-0.7, 0.9)))
     room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
     scene = beyond_range(build_scene(room + door, [[0], list(range(2, 2 + len(door)))],
-                                     [(0.0, 0.1, 4.8), (0.295, 0.1, 2.2)]))
+                                     [(0.0, 0.1, 4.8), (0.25, 0.1, 2.2)]))
     v = verdicts_of(scene, CLUTTER)
     assert v.verdict == ("reflected", "real") and v.plane_index[0] == 1
     alone = dataclasses.replace(CLUTTER, claim_overlaps=False)

@@ -161,7 +161,9 @@ class ClassifyConfig:
     side bar close the rest), for a box the depth camera sees enough of (framed_min_seen_fraction).
     Not the top corners: a real person's wall runs on to the top or a side of the picture, and with
     furniture in front and at one side closes like a frame (seed 606: 97 real people flagged with
-    any two adjacent borders). Seed 3535: 70.2 -> 89.7 % (docs/classify_e2e.md, session 12)."""
+    any two adjacent borders). Seed 3535: 70.2 -> 89.7 %; the other tuning sets unchanged but 505,
+    one real person flagged more (a person half hidden behind another at the picture's bottom right:
+    the body in front frames them; docs/classify_e2e.md, session 12)."""
     framed_min_seen_fraction: float = 0.5
     """Framed check, framed_picture_corner: only for a box the depth camera sees at least this much
     of (its depth window over its whole area in depth pixels, session 12). A person at the side of

@@ -900,7 +900,8 @@ def _judge_in_surfaces(
             point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg,
                                (boxes[owner], float(points[owner, 2])))[0]
         if not np.isfinite(point).all():
-            row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg)
+            hidden_z_m = None if owner is None else float(points[owner, 2])
+            row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg, hidden_z_m)
             if row is not None:  # the "person" was the door, around a mirror that returns nothing
                 verdict[i], margin_m[i], points[i] = "reflected", np.nan, np.nan
                 plane_index[i], deciding[i], known[i] = surfaces.plane_index[row], -1, False
@@ -933,14 +934,18 @@ def _overlapping_owner(
 def _door_without_depth(
     depth_mm: npt.NDArray[np.uint16], box: npt.NDArray[np.float64], point_m: npt.NDArray[np.float64],
     surfaces: WallSet, holding: list[int], registration: Registration, cfg: ClassifyConfig,
+    hidden_z_m: float | None = None,
 ) -> int | None:
     """cfg.no_depth_in_surface: the row of the holding surface that `point_m` (the box's first
     reference point) lies on, within plane_band_m, when at least cfg.no_depth_on_wall_fraction of
     the box's depth window returns no depth; else None. The box's own points were the door around
-    a mirror, and the mirror returns nothing (the room it shows lies beyond the sensor's range)."""
+    a mirror, and the mirror returns nothing (the room it shows lies beyond the sensor's range).
+    `hidden_z_m`: the depth of a person in front who hides part of the box (an overlapping box's
+    point); their pixels are left out of the window."""
     if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0:
         return None
-    if not _mostly_without_depth(depth_mm, registration.depth_box(box, float(point_m[2])), cfg):
+    window = registration.depth_box(box, float(point_m[2]))
+    if not _mostly_without_depth(depth_mm, window, cfg, hidden_z_m):
         return None
     for row in holding:
         if abs(float(surfaces.normals[row] @ point_m + surfaces.offsets_m[row])) < cfg.plane_band_m:
@@ -949,14 +954,20 @@ def _door_without_depth(
 
 
 def _mostly_without_depth(
-    depth_mm: npt.NDArray[np.uint16], window: tuple[int, int, int, int] | None, cfg: ClassifyConfig
+    depth_mm: npt.NDArray[np.uint16], window: tuple[int, int, int, int] | None, cfg: ClassifyConfig,
+    hidden_z_m: float | None = None,
 ) -> bool:
-    """Whether at least cfg.no_depth_on_wall_fraction of a depth window returns no depth."""
+    """Whether at least cfg.no_depth_on_wall_fraction of a depth window returns no depth; with
+    `hidden_z_m`, of the window less its pixels within cfg.mode_half_width_m of that depth (a
+    person in front)."""
     area = window_area(window)
     if window is None or area == 0:
         return False
     r0, r1, c0, c1 = window
-    return np.count_nonzero(depth_mm[r0:r1, c0:c1] == 0) >= cfg.no_depth_on_wall_fraction * area
+    patch = depth_mm[r0:r1, c0:c1]
+    if hidden_z_m is not None:
+        area -= np.count_nonzero(np.abs(patch * 1e-3 - hidden_z_m) <= cfg.mode_half_width_m)
+    return area > 0 and np.count_nonzero(patch == 0) >= cfg.no_depth_on_wall_fraction * area
 
 
 def _door_around_no_depth(
