@@ -153,8 +153,8 @@ class ClassifyConfig:
     mirror maps the floor onto itself, so that floor is at the real floor's depth and only the bars
     and the border close it. (Session 6 kept the bottom open because a person's own floor leads
     there; the floor leads on to the picture's sides as well, and a walk reaching two borders stops.)
-    Seed 3535 (looked at, session 12): reflections flagged 52.4 -> 70.2 %; the ten tuning sets
-    unchanged to the detection."""
+    Seed 3535 (looked at, session 12): reflections flagged 52.4 -> 70.2 %; the nine other tuning
+    sets unchanged in every figure."""
     framed_picture_corner: bool = True
     """Framed check, with framed_picture_bottom: the bottom and one side of the picture may close
     the region together (the mirror cut off at a bottom corner of the picture: its top bar and one

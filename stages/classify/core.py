@@ -895,7 +895,8 @@ def _judge_in_surfaces(
                     surfaces_excluded |= mask
         find_point = _kernel_point if kernel else _numpy_point
         point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
-        owner = _overlapping_owner(point, i, boxes, points, known, cfg.mode_half_width_m) if cfg.claim_overlaps else None
+        owner = None if not cfg.claim_overlaps else _overlapping_owner(
+            point, i, boxes, points, known, cfg.mode_half_width_m)
         if owner is not None:  # without the door, the near mode is a person in front: look past them
             point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg,
                                (boxes[owner], float(points[owner, 2])))[0]

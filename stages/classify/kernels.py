@@ -233,8 +233,8 @@ def framing(
     nearer by more than the step, nor onto one without depth. A real person's background is the room,
     which leads everywhere: the walk exceeds max_pixels, or reaches two borders of the image (status
     0 at once; with `corner`, the bottom and one side of `open_sides` may be reached, a mirror cut off
-    at a bottom corner of the picture). A mirror image is closed in by the mirror's nearer edge (frame, wall, wardrobe door)
-    on every side. A reading is in front of the person when it is nearer than _front_z: the upright
+    at a bottom corner of the picture). A mirror image is closed in by the mirror's nearer edge
+    (frame, wall, wardrobe door) on every side. A reading is in front of the person when it is nearer than _front_z: the upright
     plane through the person's point facing the camera (`front`; `rays`, the depth rays (H, W, 3),
     z = 1), less a margin. Returns the number of frame pixels: blocked neighbours in front of the
     person, nearer than the region by more than jump_steps steps, with two 4-neighbours in front

@@ -109,10 +109,10 @@ class PlanesConfig:
     the same frame), not along the inliers' principal axes, which a mirror set off a door's middle
     turns by several degrees: the rectangle along them cut off a door's lower corner, where the
     reflection's box reached (seed 5757's h07). Session 12, tuning sets (reflections flagged / real
-    people flagged): 2525 92.9 / 0.7 -> 95.6 / 0.3 %, 5757 96.1 / 0.6 -> 97.2 / 0.5 %, 606 95.8 / 0.4
-    -> 96.2 / 0.3 %; 202 97.2 -> 92.9 %, 101 97.3 -> 96.3 %, 1313 97.0 -> 96.6 % (202's h02: a
-    duplicate box of a reflection reaching 8 cm past the door, which the turned rectangle held by
-    chance); the others unchanged."""
+    people flagged, session 12's other changes in both): 2525 92.9 / 0.7 -> 95.6 / 0.3 %, 5757 96.1 /
+    0.6 -> 97.2 / 0.5 %, 606 95.8 / 0.4 -> 96.2 / 0.3 %; 202 97.2 -> 92.9 %, 101 97.3 -> 96.3 %, 1313
+    97.0 -> 96.6 % (202's h02: a second, larger box of a reflection reaching 8 cm past the door,
+    which the turned rectangle held by chance); the others unchanged."""
 
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
@@ -239,7 +239,8 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                 clutter = fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
                 if cfg.clutter_upright_extent:
                     up = up_direction(found)
-                    clutter = [_upright_extent(p, points_m, up) for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
+                    upright = [p for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
+                    clutter = [_upright_extent(p, points_m, up) for p in upright]
                 surfaces = _clutter_surfaces(clutter, found, cfg)
                 pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
                 found += _clutter_surfaces(pieces, found, cfg)
