@@ -273,6 +273,34 @@ def test_a_wardrobe_mirror_half_hidden_by_a_real_person_looks_past_them() -> Non
     assert verdicts_of(scene, alone).verdict == ("real", "real")
 
 
+def test_a_box_past_a_turned_door_s_extent_within_its_pixels_is_held_by_it() -> None:
+    # a door turned 40 degrees about the upright, its mirror showing an image beyond the sensor's
+    # range; the image's box, widened and lowered, reaches 0.05-0.15 m past the door's far lower
+    # edge in the plane, yet stays within the door's pixels' bounding box in the depth image (the
+    # near edge reaches lower in the picture): held, the image `reflected`. Farther past, and
+    # beyond the door's pixels, not.
+    turn = np.radians(40.0)
+    across, up, center = np.array([np.cos(turn), 0.0, np.sin(turn)]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.1, 2.6])
+
+    def part(s0: float, s1: float, t0: float, t1: float) -> Quad:
+        middle = center + (s0 + s1) / 2 * across + (t0 + t1) / 2 * up
+        return Quad(tuple(middle), tuple(across), tuple(up), (s1 - s0) / 2, (t1 - t0) / 2, "clutter")
+
+    door = [part(-0.5, 0.5, -1.0, -0.7), part(-0.5, 0.5, 0.9, 1.0), part(-0.5, -0.25, -0.7, 0.9), part(0.25, 0.5, -0.7, 0.9)]
+    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
+    scene = beyond_range(build_scene(room + door, [[0], list(range(2, 2 + len(door)))], [(0.0, 0.15, 3.8)]))
+    assert verdicts_of(scene, CLUTTER).verdict == ("reflected",)
+
+    def verdict_with_box(x1: float, y1: float, cfg: ClassifyConfig = CLUTTER) -> str:
+        box = scene.boxes.copy()
+        box[0, 2:] = x1, y1
+        return verdicts_of(dataclasses.replace(scene, boxes=box), cfg).verdict[0]
+
+    assert verdict_with_box(1100.0, 1000.0) == "reflected"
+    assert verdict_with_box(1100.0, 1000.0, dataclasses.replace(CLUTTER, clutter_image_tolerance_m=0.0)) == "real"
+    assert verdict_with_box(1150.0, 1100.0) == "real"
+
+
 def test_a_person_behind_a_counter_rises_above_it_and_is_real() -> None:
     # a 1 m high counter front at z 2 and a person standing behind it: behind the surface, but their
     # box reaches above it, so it does not hold them

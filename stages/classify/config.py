@@ -209,6 +209,15 @@ class ClassifyConfig:
     clutter_extent_tolerance_m: float = 0.05
     """Clutter check: how far outside a surface's extent the line of sight and the box's corners may
     meet it (a person beside a wardrobe is not in its door)."""
+    clutter_image_tolerance_m: float = 0.15
+    """Clutter check: a box whose depth window (at the surface) lies within the bounding box of the
+    surface's pixels in the depth image may meet the surface this far outside its extent (0 or
+    under clutter_extent_tolerance_m: off). A door seen at an angle is a trapezoid in the picture: a
+    reflection's box, a little larger than the mirror, reaches past the door's far lower corner in
+    the plane but not past its pixels; a person beside a door or behind an open panel seen edge-on
+    reaches past both (seed 2525's h00). Session 12, tuning sets (reflections flagged): 202 92.9 ->
+    98.5 %, 1313 96.6 -> 97.1, 101 96.3 -> 97.3; 606 one real person flagged more (0.3 -> 0.4 %); the
+    six others unchanged. 0.15 m everywhere instead: 2525's real people 0.3 -> 0.9 %."""
     framed_margin_fraction: float = 0.75
     """Framed check: the frame stands in front of the person by more than this fraction of the
     behind-the-wall margin (margin_base_m + the sensor's noise at the person's depth): a person

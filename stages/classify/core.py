@@ -883,6 +883,10 @@ def _judge_in_surfaces(
         if verdict[i] != "real":
             continue
         holding = surfaces_holding_box(boxes[i], surfaces, registration, tight.extent_tolerance_m)
+        if not holding and cfg.clutter_image_tolerance_m > cfg.clutter_extent_tolerance_m:
+            holding = [row for row in surfaces_holding_box(boxes[i], surfaces, registration,
+                                                           cfg.clutter_image_tolerance_m)
+                       if _within_surface_image(boxes[i], planes[surfaces.plane_index[row]], registration)]
         if not holding:
             continue
         if surfaces_excluded is None and walls_excluded is not None:
@@ -912,6 +916,26 @@ def _judge_in_surfaces(
         if behind.reflected[0] and row in holding:
             verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
             plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+
+
+def _within_surface_image(box: npt.NDArray[np.float64], plane: Plane, registration: Registration) -> bool:
+    """Whether the box's depth window, at the depth where its centre's line of sight meets the
+    plane, lies within the bounding box of the plane's inlier pixels (2 px slack)."""
+    if plane.mask is None or not plane.mask.any():
+        return False
+    center, directions = registration.color_corner_rays(box)
+    ray = directions.mean(axis=0)
+    normal = np.asarray(plane.normal, np.float64)
+    along = float(normal @ ray)
+    if abs(along) < 1e-9:
+        return False
+    reach = -(float(plane.offset_m) + float(normal @ center)) / along
+    window = registration.depth_box(box, float((center + reach * ray)[2]))
+    if window is None or reach <= 0:
+        return False
+    rows, cols = np.flatnonzero(plane.mask.any(axis=1)), np.flatnonzero(plane.mask.any(axis=0))
+    r0, r1, c0, c1 = window
+    return bool(r0 >= rows[0] - 2 and r1 <= rows[-1] + 3 and c0 >= cols[0] - 2 and c1 <= cols[-1] + 3)
 
 
 def _overlapping_owner(

@@ -112,7 +112,8 @@ class PlanesConfig:
     people flagged, session 12's other changes in both): 2525 92.9 / 0.7 -> 95.6 / 0.3 %, 5757 96.1 /
     0.6 -> 97.2 / 0.5 %, 606 95.8 / 0.4 -> 96.2 / 0.3 %; 202 97.2 -> 92.9 %, 101 97.3 -> 96.3 %, 1313
     97.0 -> 96.6 % (202's h02: a second, larger box of a reflection reaching 8 cm past the door,
-    which the turned rectangle held by chance); the others unchanged."""
+    which the turned rectangle held by chance; ClassifyConfig.clutter_image_tolerance_m, chosen
+    after, takes those back)."""
 
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
