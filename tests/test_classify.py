@@ -211,11 +211,11 @@ NO_FRAME = dataclasses.replace(CFG, framed_check=False, clutter_check=False)
 CLUTTER = dataclasses.replace(NO_FRAME, clutter_check=True)  # the clutter check alone
 
 
-def clutter_scene(surface: list[Quad], person: tuple[float, float, float]) -> Scene:
-    """A room (back wall at z 6, floor 1.2 m below the camera) with a clutter surface and a person;
+def clutter_scene(surface: list[Quad], *people: tuple[float, float, float]) -> Scene:
+    """A room (back wall at z 6, floor 1.2 m below the camera) with a clutter surface and people;
     planes: the back wall, then the surface."""
     room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
-    return build_scene(room + surface, [[0], list(range(2, 2 + len(surface)))], [person])
+    return build_scene(room + surface, [[0], list(range(2, 2 + len(surface)))], list(people))
 
 
 def test_a_person_seen_in_a_wardrobe_door_is_its_mirror_image() -> None:
@@ -264,9 +264,7 @@ def test_a_wardrobe_mirror_half_hidden_by_a_real_person_looks_past_them() -> Non
     # that box is the real person, not anything behind the door; and the box's window mostly
     # returns no depth only without the person's pixels
     door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.08, 0.08), (-0.7, 0.9)))
-    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
-    scene = beyond_range(build_scene(room + door, [[0], list(range(2, 2 + len(door)))],
-                                     [(0.0, 0.1, 4.8), (0.25, 0.1, 2.2)]))
+    scene = beyond_range(clutter_scene(door, (0.0, 0.1, 4.8), (0.25, 0.1, 2.2)))
     v = verdicts_of(scene, CLUTTER)
     assert v.verdict == ("reflected", "real") and v.plane_index[0] == 1
     alone = dataclasses.replace(CLUTTER, claim_overlaps=False)
@@ -287,8 +285,7 @@ def test_a_box_past_a_turned_door_s_extent_within_its_pixels_is_held_by_it() -> 
         return Quad(tuple(middle), tuple(across), tuple(up), (s1 - s0) / 2, (t1 - t0) / 2, "clutter")
 
     door = [part(-0.5, 0.5, -1.0, -0.7), part(-0.5, 0.5, 0.9, 1.0), part(-0.5, -0.25, -0.7, 0.9), part(0.25, 0.5, -0.7, 0.9)]
-    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))]
-    scene = beyond_range(build_scene(room + door, [[0], list(range(2, 2 + len(door)))], [(0.0, 0.15, 3.8)]))
+    scene = beyond_range(clutter_scene(door, (0.0, 0.15, 3.8)))
     assert verdicts_of(scene, CLUTTER).verdict == ("reflected",)
 
     def verdict_with_box(x1: float, y1: float, cfg: ClassifyConfig = CLUTTER) -> str:

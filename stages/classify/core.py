@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import cv2
@@ -683,6 +684,11 @@ def _claim_args(claimed: tuple[npt.NDArray[np.float64], float] | None, cfg: Clas
             z_m - cfg.mode_half_width_m, z_m + cfg.mode_half_width_m)
 
 
+def _boxes_overlap(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether two (x0, y0, x1, y1) boxes share some area."""
+    return min(a[2], b[2]) > max(a[0], b[0]) and min(a[3], b[3]) > max(a[1], b[1])
+
+
 def overlapping_claims(
     boxes: npt.NDArray[np.float64], points: npt.NDArray[np.float64], depth_mm: npt.NDArray[np.uint16],
     registration: Registration, cfg: ClassifyConfig,
@@ -704,8 +710,7 @@ def overlapping_claims(
         for j in range(i + 1, len(boxes)):
             if not (finite[i] and finite[j]) or abs(depth_m[i] - depth_m[j]) > cfg.mode_half_width_m:
                 continue
-            a, b = corners[i], corners[j]
-            if min(a[2], b[2]) <= max(a[0], b[0]) or min(a[3], b[3]) <= max(a[1], b[1]):
+            if not _boxes_overlap(corners[i], corners[j]):
                 continue
             z_m = depth_m[i]
             owner, other = (i, j) if share(i, z_m) >= share(j, z_m) else (j, i)
@@ -923,19 +928,12 @@ def _within_surface_image(box: npt.NDArray[np.float64], plane: Plane, registrati
     plane, lies within the bounding box of the plane's inlier pixels (2 px slack)."""
     if plane.mask is None or not plane.mask.any():
         return False
-    center, directions = registration.color_corner_rays(box)
-    ray = directions.mean(axis=0)
-    normal = np.asarray(plane.normal, np.float64)
-    along = float(normal @ ray)
-    if abs(along) < 1e-9:
+    window = _window_on_surface(box, np.asarray(plane.normal, np.float64), float(plane.offset_m), registration)
+    if window is None:
         return False
-    reach = -(float(plane.offset_m) + float(normal @ center)) / along
-    window = registration.depth_box(box, float((center + reach * ray)[2]))
-    if window is None or reach <= 0:
-        return False
-    rows, cols = np.flatnonzero(plane.mask.any(axis=1)), np.flatnonzero(plane.mask.any(axis=0))
+    x, y, width, height = cv2.boundingRect(plane.mask.view(np.uint8))
     r0, r1, c0, c1 = window
-    return bool(r0 >= rows[0] - 2 and r1 <= rows[-1] + 3 and c0 >= cols[0] - 2 and c1 <= cols[-1] + 3)
+    return r0 >= y - 2 and r1 <= y + height + 2 and c0 >= x - 2 and c1 <= x + width + 2
 
 
 def _overlapping_owner(
@@ -946,10 +944,8 @@ def _overlapping_owner(
     in depth (the surface box i found is that person's), or None."""
     if not np.isfinite(point_m).all():
         return None
-    a = boxes[i]
     for j in np.flatnonzero(known).tolist():
-        b = boxes[j]
-        if j == i or min(a[2], b[2]) <= max(a[0], b[0]) or min(a[3], b[3]) <= max(a[1], b[1]):
+        if j == i or not _boxes_overlap(boxes[i], boxes[j]):
             continue
         if abs(float(points[j, 2]) - float(point_m[2])) <= half_width_m:
             return j
@@ -1006,14 +1002,25 @@ def _door_around_no_depth(
     sensor's range: the box holds the mirror alone, the door the depth sees around it."""
     if not cfg.no_depth_in_surface or cfg.no_depth_on_wall_fraction <= 0 or len(surfaces) == 0:
         return None
-    center, directions = registration.color_corner_rays(box)
-    ray = directions.mean(axis=0)  # the box centre's line of sight, depth frame
     for row in surfaces_holding_box(box, surfaces, registration, cfg.clutter_extent_tolerance_m):
-        normal, offset = surfaces.normals[row], float(surfaces.offsets_m[row])
-        reach = -(offset + float(normal @ center)) / float(normal @ ray)
-        if _mostly_without_depth(depth_mm, registration.depth_box(box, float((center + reach * ray)[2])), cfg):
+        window = _window_on_surface(box, surfaces.normals[row], float(surfaces.offsets_m[row]), registration)
+        if _mostly_without_depth(depth_mm, window, cfg):
             return row
     return None
+
+
+def _window_on_surface(
+    box: npt.NDArray[np.float64], normal: npt.NDArray[np.float64], offset_m: float, registration: Registration,
+) -> tuple[int, int, int, int] | None:
+    """The box's depth window at the depth where its centre's line of sight meets the plane
+    n.X + d = 0 (depth camera frame); None if the line of sight runs along it or meets it behind."""
+    center, directions = registration.color_corner_rays(box)
+    ray = directions.mean(axis=0)  # the box centre's line of sight, depth frame
+    along = float(normal @ ray)
+    if abs(along) < 1e-9:
+        return None
+    reach = -(offset_m + float(normal @ center)) / along
+    return None if reach <= 0 else registration.depth_box(box, float((center + reach * ray)[2]))
 
 
 def classify_frame(
@@ -1122,7 +1129,8 @@ def classify_frame(
                 area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
                 # a corner of the picture may close the region only for a box the depth camera sees
-                seen = area >= cfg.framed_min_seen_fraction * box_depth_area(boxes[i], registration)
+                seen = cfg.framed_picture_corner and (
+                    area >= cfg.framed_min_seen_fraction * box_depth_area(boxes[i], registration))
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1

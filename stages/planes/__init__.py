@@ -278,9 +278,15 @@ def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDA
     across /= length
     axes = np.stack([across, np.cross(normal, across)])  # 2x3: horizontal, upright in the plane
     uv = (points_m[plane.mask].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
+    return replace(plane, extent_m=_rectangle_m(plane.center_m, axes, uv))
+
+
+def _rectangle_m(center_m: npt.NDArray[np.float64], axes: npt.NDArray[np.float64],
+                 uv: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(4, 3): the corners of the rectangle along `axes` (2x3, unit, in the plane) about center_m
+    that bounds the in-plane coordinates `uv` (Nx2)."""
     (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
-    extent = plane.center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes  # 4x3
-    return replace(plane, extent_m=extent)
+    return center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes
 
 
 def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesConfig) -> list[Plane]:
@@ -327,8 +333,7 @@ def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesCon
             continue
         mask = np.zeros_like(plane.mask)
         mask[window][crop] = chosen
-        group_points, (u0, v0), (u1, v1) = points[chosen], uv[chosen].min(axis=0), uv[chosen].max(axis=0)
-        extent = plane.center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes  # 4x3
+        group_points, extent = points[chosen], _rectangle_m(plane.center_m, axes, uv[chosen])
         rms = float(np.sqrt(np.mean((group_points @ plane.normal + plane.offset_m) ** 2)))
         split.append(replace(plane, center_m=group_points.mean(axis=0), pixels=len(group_points), rms_m=rms,
                              mask=mask, extent_m=extent))
