@@ -29,6 +29,11 @@ from stages.layout.features import MAX_VALID_DEPTH_MM
 WALL, FLOOR, CEILING = 0, 1, 2  # heat-map channels (LAYOUT_CLASSES order)
 FIT_ROUNDS = 2
 """Plane fits per block: one about the net's boundary, one about the crease it gives."""
+TOP_FIT_ROUNDS = 3
+"""Plane fits at a ceiling's upper edge: one from the net's sides of it, two from the samples each
+plane fitted better (an edge three rows off takes both to settle, on a ray-cast soffit)."""
+PROBE_ROWS = 4
+"""Rows between the probes for a ceiling's first row (the net works at a quarter of the resolution)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +59,9 @@ class CreaseConfig:
     """The least RMS residual assumed (1/m): a noise-free image still has millimetre steps."""
     threshold: float = 0.5
     """A pixel whose best heat map is below this is other (as in labels_from_heatmaps)."""
+    top_edge: bool = True
+    """Also move the upper edge of a ceiling that starts below the top row (seen under a lintel or
+    a soffit: an occluding edge, not a crease) to where the pixels' depth leaves the ceiling's plane."""
 
 
 def refine_ceiling_crease(
@@ -64,9 +72,16 @@ def refine_ceiling_crease(
     if heatmaps.ndim != 3 or heatmaps.shape[0] != 3 or heatmaps.shape[1:] != depth_mm.shape:
         raise ValueError(f"heat maps {heatmaps.shape} do not match depth {depth_mm.shape}")
     depth_mm = np.ascontiguousarray(depth_mm, dtype=np.uint16)
-    return int(_refine(heatmaps, depth_mm, cfg.block_px, cfg.band_px, cfg.gap_rows, cfg.fit_rows,
-                       cfg.min_samples, np.float32(cfg.threshold), cfg.extend,
-                       cfg.separation_sigmas, cfg.noise_floor))
+    threshold = np.float32(cfg.threshold)
+    run_start, run_end = _ceiling_runs(heatmaps, threshold)
+    changed = _refine(heatmaps, depth_mm, run_start, run_end, cfg.block_px, cfg.band_px, cfg.gap_rows,
+                      cfg.fit_rows, cfg.min_samples, threshold, cfg.extend, cfg.separation_sigmas,
+                      cfg.noise_floor)
+    if cfg.top_edge:
+        changed += _refine_top(heatmaps, depth_mm, run_start, run_end, cfg.block_px, cfg.band_px,
+                               cfg.gap_rows, cfg.fit_rows, cfg.min_samples, threshold,
+                               cfg.separation_sigmas, cfg.noise_floor)
+    return int(changed)
 
 
 @njit(cache=True, inline="always")
@@ -120,29 +135,67 @@ def _fit_plane(u: npt.NDArray[np.float64], v: npt.NDArray[np.float64], m: npt.ND
 
 
 @njit(cache=True)
-def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16], block_px: int,
-            band_px: int, gap_rows: int, fit_rows: int, min_samples: int, threshold: np.float32,
-            extend: bool, separation_sigmas: float, noise_floor: float) -> int:
-    height, width = depth_mm.shape
-    # The net's first non-ceiling row per column (-1 = none), found row by row (the maps are
-    # row-major: walking down a column would touch a new cache line at every pixel).
-    boundary = np.full(width, -1, np.int64)
+def _ceiling_runs(heatmaps: npt.NDArray[np.float32], threshold: np.float32) -> tuple[
+        npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Per column, the first run of ceiling from the top, [start, end): it may start below the top
+    row (a ceiling seen under a lintel); -1 and -1 where a column has none, end = height where it
+    runs to the last row. Starts are probed every PROBE_ROWS rows and walked back (a run thinner
+    than that below the top row may be missed: reading every row cost 0.3 ms a frame); ends are
+    found row by row (the maps are row-major: walking down a column would touch a new cache line at
+    every pixel)."""
+    height, width = heatmaps.shape[1], heatmaps.shape[2]
+    run_start = np.full(width, -1, np.int64)
+    run_end = np.full(width, -1, np.int64)
+    for i in range(0, height, PROBE_ROWS):
+        for j in range(width):
+            if run_start[j] < 0 and _is_ceiling(heatmaps, i, j, threshold):
+                run_start[j] = i
+    first_row = height
+    for j in range(width):
+        i = run_start[j]
+        if i < 0:
+            continue
+        while i > 0 and _is_ceiling(heatmaps, i - 1, j, threshold):
+            i -= 1
+        run_start[j] = i
+        first_row = min(first_row, i)
     open_columns = 0
     for j in range(width):
-        if _label(heatmaps, 0, j, threshold) == CEILING:
-            boundary[j] = 0  # still in the ceiling
-            open_columns += 1
-    i = 1
+        open_columns += run_start[j] >= 0
+    i = first_row
     while open_columns and i < height:
         for j in range(width):
-            if boundary[j] == 0 and _label(heatmaps, i, j, threshold) != CEILING:
-                usable = i < height - gap_rows - 1 and _label(heatmaps, i, j, threshold) == WALL
-                boundary[j] = i if usable else -1
+            if run_start[j] < 0 or run_start[j] > i or run_end[j] >= 0:
+                continue
+            if not _is_ceiling(heatmaps, i, j, threshold):
+                run_end[j] = i
                 open_columns -= 1
         i += 1
     for j in range(width):
-        if boundary[j] == 0:  # ceiling down to the last row
-            boundary[j] = -1
+        if run_start[j] >= 0 and run_end[j] < 0:
+            run_end[j] = height
+    return run_start, run_end
+
+
+@njit(cache=True, inline="always")
+def _is_ceiling(heatmaps: npt.NDArray[np.float32], i: int, j: int, threshold: np.float32) -> bool:
+    # the ceiling's map alone first: below the threshold it is not ceiling (one map read)
+    return heatmaps[CEILING, i, j] >= threshold and _label(heatmaps, i, j, threshold) == CEILING
+
+
+@njit(cache=True)
+def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
+            run_start: npt.NDArray[np.int64], run_end: npt.NDArray[np.int64], block_px: int,
+            band_px: int, gap_rows: int, fit_rows: int, min_samples: int, threshold: np.float32,
+            extend: bool, separation_sigmas: float, noise_floor: float) -> int:
+    """The run's lower edge, where a wall ends it: onto the crease of the two planes."""
+    height, width = depth_mm.shape
+    # The net's first non-ceiling row after the run, where a wall ends it (-1 = none).
+    boundary = np.full(width, -1, np.int64)
+    for j in range(width):
+        b = run_end[j]
+        if 0 <= b < height - gap_rows - 1 and _label(heatmaps, b, j, threshold) == WALL:
+            boundary[j] = b
     changed = 0
     capacity = 2 * block_px * fit_rows
     u = np.empty(capacity)
@@ -210,16 +263,17 @@ def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
             continue
         for j in range(first, last):
             b = boundary[j]
+            run_top = run_start[j]
             if b < 0:  # a wall up to the top row: the block's crease may still cut a sliver of ceiling
-                if not extend or _label(heatmaps, 0, j, threshold) != WALL:
+                if not extend or run_start[j] >= 0 or _label(heatmaps, 0, j, threshold) != WALL:
                     continue
-                b = 0
+                b = run_top = 0
             crease_v = -((ceiling_plane[0] - wall_plane[0]) * (j - origin_u) + ceiling_plane[2]
                          - wall_plane[2]) / dv
             crease = crease_v + origin_v
             if abs(crease - b) > band_px:
                 continue
-            for i in range(max(0, b - band_px), min(height, b + band_px + 1)):
+            for i in range(max(run_top, b - band_px), min(height, b + band_px + 1)):
                 label = _label(heatmaps, i, j, threshold)
                 if label != CEILING and label != WALL:
                     continue
@@ -238,3 +292,134 @@ def _count(flags: npt.NDArray[np.bool_], n: int) -> int:
     for k in range(n):
         total += flags[k]
     return total
+
+
+@njit(cache=True, inline="always")
+def _plane_at(plane: npt.NDArray[np.float64], u: float, v: float) -> float:
+    return plane[0] * u + plane[1] * v + plane[2]
+
+
+@njit(cache=True)
+def _refine_top(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
+                run_start: npt.NDArray[np.int64], run_end: npt.NDArray[np.int64], block_px: int,
+                band_px: int, gap_rows: int, fit_rows: int, min_samples: int, threshold: np.float32,
+                separation_sigmas: float, noise_floor: float) -> int:
+    """The upper edge of a run that starts below the top row. What lies above it is nearer (a
+    lintel, a soffit, a beam), so the planes' crossing says nothing; per block of columns, a plane
+    of 1/z over the ceiling's first rows and one over the surface just above, then per column the
+    split row in the band that agrees best with which plane each pixel's depth fits (pixels that
+    fit neither count for the surface above)."""
+    height, width = depth_mm.shape
+    changed = 0
+    capacity = 2 * block_px * fit_rows
+    u = np.empty(capacity)
+    v = np.empty(capacity)
+    m = np.empty(capacity)
+    use_ceiling = np.empty(capacity, np.bool_)
+    use_upper = np.empty(capacity, np.bool_)
+    ceiling_plane = np.zeros(3)
+    upper_plane = np.zeros(3)
+    for first in range(0, width, block_px):
+        last = min(first + block_px, width)
+        columns = 0
+        origin_v = 0.0
+        top, bottom = height, 0
+        for j in range(first, last):
+            t = run_start[j]
+            if t > 0:
+                origin_v += t
+                columns += 1
+                top = min(top, t - gap_rows - fit_rows)
+                bottom = max(bottom, t + gap_rows + fit_rows)
+        if 2 * columns < last - first:
+            continue
+        origin_v /= columns
+        origin_u = 0.5 * (first + last - 1)
+        n = 0
+        for i in range(max(0, top), min(height, bottom)):
+            for j in range(first, last):
+                t = run_start[j]
+                z = depth_mm[i, j]
+                if t <= 0 or z == 0 or z > MAX_VALID_DEPTH_MM:
+                    continue
+                label = _label(heatmaps, i, j, threshold)
+                upper = t - gap_rows - fit_rows <= i < t - gap_rows and label != CEILING
+                ceiling = t + gap_rows <= i < min(t + gap_rows + fit_rows, run_end[j]) and label == CEILING
+                if upper or ceiling:
+                    u[n], v[n], m[n] = j - origin_u, i - origin_v, 1000.0 / z
+                    use_ceiling[n], use_upper[n] = ceiling, upper
+                    n += 1
+        # Fitted from the net's sides of its edge, then again from the samples each plane fits
+        # better (an edge a few rows off puts ceiling pixels into the fit of the surface above).
+        rms_ceiling = rms_upper = -1.0
+        for iteration in range(TOP_FIT_ROUNDS):
+            if _count(use_ceiling, n) < min_samples or _count(use_upper, n) < min_samples:
+                rms_ceiling = -1.0
+                break
+            rms_ceiling = _fit_plane(u[:n], v[:n], m[:n], use_ceiling[:n], ceiling_plane)
+            rms_upper = _fit_plane(u[:n], v[:n], m[:n], use_upper[:n], upper_plane)
+            if rms_ceiling < 0.0 or rms_upper < 0.0 or iteration == TOP_FIT_ROUNDS - 1:
+                break
+            for k in range(n):
+                to_ceiling = abs(m[k] - _plane_at(ceiling_plane, u[k], v[k]))
+                use_ceiling[k] = to_ceiling < abs(m[k] - _plane_at(upper_plane, u[k], v[k]))
+                use_upper[k] = not use_ceiling[k]
+        if rms_ceiling < 0.0 or rms_upper < 0.0:
+            continue
+        noise = max(rms_ceiling, rms_upper, noise_floor)
+        reach = gap_rows + 0.5 * fit_rows  # where the samples lie, either side of the edge
+        apart = min(abs(_plane_at(ceiling_plane, 0.0, -reach) - _plane_at(upper_plane, 0.0, -reach)),
+                    abs(_plane_at(ceiling_plane, 0.0, reach) - _plane_at(upper_plane, 0.0, reach)))
+        if apart < separation_sigmas * noise:
+            continue
+        for j in range(first, last):
+            t = run_start[j]
+            if t <= 0:
+                continue
+            lo, hi = max(0, t - band_px), min(run_end[j], t + band_px + 1)
+            # cost of splitting at lo: every pixel of the band on the ceiling's side
+            cost = 0
+            for i in range(lo, hi):
+                cost += _side(depth_mm[i, j], ceiling_plane, upper_plane, j - origin_u, i - origin_v,
+                              separation_sigmas * noise) < 0
+            best_cost, split = cost, lo
+            for i in range(lo, hi):  # split at i + 1: row i goes to the surface above
+                side = _side(depth_mm[i, j], ceiling_plane, upper_plane, j - origin_u, i - origin_v,
+                             separation_sigmas * noise)
+                cost += (side > 0) - (side < 0)
+                if cost < best_cost or (cost == best_cost and abs(i + 1 - t) < abs(split - t)):
+                    best_cost, split = cost, i + 1
+            upper_label = _label(heatmaps, t - 1, j, threshold)
+            for i in range(min(split, t), max(split, t)):
+                label = _label(heatmaps, i, j, threshold)
+                if label == FLOOR:
+                    continue
+                if i >= split and label != CEILING:  # into the ceiling
+                    if label == WALL:
+                        wall_heat = heatmaps[WALL, i, j]
+                        heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
+                        heatmaps[CEILING, i, j] = wall_heat
+                    else:
+                        heatmaps[CEILING, i, j] = threshold
+                    changed += 1
+                elif i < split and label == CEILING:  # out of it, to what lies above
+                    if upper_label == WALL:
+                        wall_heat = heatmaps[WALL, i, j]
+                        heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
+                        heatmaps[CEILING, i, j] = wall_heat
+                    else:
+                        heatmaps[CEILING, i, j] = min(heatmaps[CEILING, i, j], np.float32(0.5) * threshold)
+                    changed += 1
+    return changed
+
+
+@njit(cache=True, inline="always")
+def _side(z: int, ceiling_plane: npt.NDArray[np.float64], upper_plane: npt.NDArray[np.float64],
+          u: float, v: float, tolerance: float) -> int:
+    """+1 where a pixel's 1/z fits the ceiling's plane (better than the other and within
+    `tolerance`), -1 where it does not, 0 without depth."""
+    if z == 0 or z > MAX_VALID_DEPTH_MM:
+        return 0
+    m = 1000.0 / z
+    to_ceiling = abs(m - _plane_at(ceiling_plane, u, v))
+    return 1 if to_ceiling < abs(m - _plane_at(upper_plane, u, v)) and to_ceiling <= tolerance else -1
