@@ -1,4 +1,4 @@
-"""The ceiling's lower edge moved onto the crease that depth shows (one numba pass over heat maps).
+"""The ceiling's edges moved to where depth puts them (numba passes over heat maps).
 
 The net sees depth at a quarter of its resolution, so the line where the ceiling meets a wall comes
 out a pixel or two off, and along a ceiling that is only a sliver at the top of the picture those
@@ -6,14 +6,18 @@ pixels are most of it. Depth knows better: on a plane, inverse depth is linear i
 a*u + b*v + c, and inside a room the surface a pixel sees is the nearer of the two planes, so the
 ceiling is where the ceiling's plane gives the larger 1/z.
 
-Per block of columns: the net's boundary row in each column (the first pixel down from a ceiling top
-that is not ceiling; it must be wall), a least-squares plane of 1/z over the ceiling's pixels just
-above it and one over the wall's just below (a gap of rows left out on each side: the blurred edge),
-then both planes fitted once more about the crease they give (a boundary a few rows off puts wall
-pixels on the ceiling's side), and where the two planes cross within `band_px` rows of the net's
-boundary, the pixels of that band are relabelled by which plane is nearer. Relabelling swaps the
-wall and ceiling heat values of a pixel, so every other consumer of the heat maps (labels,
-thresholds) sees the change as it is.
+In each column, the first run of ceiling from the top (wherever it starts). Its lower edge, per
+block of columns, where a wall ends it: a least-squares plane of 1/z over the ceiling's pixels just
+above the net's boundary and one over the wall's just below (a gap of rows left out on each side:
+the blurred edge), then both planes fitted once more about the crease they give (a boundary a few
+rows off puts wall pixels on the ceiling's side), and where the two planes cross within `band_px`
+rows of the net's boundary, the pixels of that band are relabelled by which plane is nearer. Its
+upper edge, where the run starts below the top row (a ceiling seen under a lintel or a soffit): what
+lies above is nearer and the edge occludes, so the planes' crossing says nothing there; the split
+row is where the pixels' 1/z leaves the ceiling's plane for the one above (`_refine_top`).
+Relabelling swaps the wall and ceiling heat values of a pixel (or lifts an "other" pixel's ceiling
+value to the threshold), so every other consumer of the heat maps (labels, thresholds) sees the
+change as it is.
 """
 
 from __future__ import annotations
@@ -67,8 +71,8 @@ class CreaseConfig:
 def refine_ceiling_crease(
     heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16], cfg: CreaseConfig = CreaseConfig()
 ) -> int:
-    """Relabel, in place, the ceiling/wall band of (3, H, W) heat maps for (H, W) depth in mm;
-    returns how many pixels changed."""
+    """Relabel, in place, the bands about the ceiling's edges in (3, H, W) heat maps for (H, W)
+    depth in mm; returns how many pixels changed."""
     if heatmaps.ndim != 3 or heatmaps.shape[0] != 3 or heatmaps.shape[1:] != depth_mm.shape:
         raise ValueError(f"heat maps {heatmaps.shape} do not match depth {depth_mm.shape}")
     depth_mm = np.ascontiguousarray(depth_mm, dtype=np.uint16)
