@@ -338,3 +338,32 @@ def test_a_door_with_a_mirror_off_its_middle_keeps_its_corners_in_its_extent() -
 
     assert missed_m(door_extent(CFG)) < 0.03
     assert missed_m(door_extent(PlanesConfig(clutter_upright_extent=False))) > 0.05
+
+
+def test_a_door_grows_over_the_strips_beside_a_mirror_that_returns_no_depth() -> None:
+    # a mirror near a door's edge leaves strips of door beside and above it narrower than the blocks
+    # that start the fit (a block needs most of its pixels with depth): without growing over them,
+    # the door's extent stops at the mirror's far side, and a reflection's box lies past it
+    from stages.classify.scenes import Quad, render, wall_z
+
+    x0, x1, y0, y1 = -1.8, -0.6, -0.8, 1.2  # the door (y down, the floor at 1.2), 3 m away
+    mx0, mx1, my0, my1 = -1.1, -0.63, -0.75, 1.15  # the mirror: 3 cm of door to its right, 5 above and below
+    mirror = wall_z(2.999, (mx0, mx1), (my0, my1), "other")
+    quads = [wall_z(5.0, (-4.0, 4.0), (-1.5, 1.2)), Quad((0.0, 1.2, 3.0), (1, 0, 0), (0, 0, 1), 4.0, 2.5, "floor"),
+             wall_z(3.0, (x0, x1), (y0, y1), "other"), mirror]
+    depth_mm, index = render(quads, K)
+    depth_mm[index == 3] = 0  # the mirror shows a room beyond the sensor's range
+    code = {"wall": 1, "floor": 2, "other": 0}
+    labels = np.vectorize(lambda i: code[quads[i].label] if i >= 0 else 0)(index).astype(np.uint8)
+    frame = frame_of(depth_mm, one_hot_layout(labels))
+
+    def door(cfg: PlanesConfig):
+        (plane,) = [p for p in next(fit_planes_stage(iter([frame]), cfg)).planes if p.label == "clutter"]
+        return plane
+
+    grown, fitted = door(CFG), door(PlanesConfig(clutter_grow_m=0.0))
+    assert float(np.asarray(fitted.extent_m)[:, 0].max()) < mx0 + 0.1  # the blocks' fit: the left part
+    assert float(np.asarray(grown.extent_m)[:, 0].max()) > x1 - 0.02  # grown: the whole door
+    assert grown.pixels > fitted.pixels
+    assert not (grown.mask & (labels != 0)).any()  # over pixels of other only: not the wall, nor the floor
+    assert np.allclose(grown.normal, fitted.normal) and grown.offset_m == fitted.offset_m

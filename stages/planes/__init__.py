@@ -115,6 +115,14 @@ class PlanesConfig:
     which the turned rectangle held by chance; ClassifyConfig.clutter_image_tolerance_m, chosen
     after, takes those back)."""
 
+    clutter_grow_m: float = 0.7
+    """A clutter plane's inliers grow over the pixels the layout calls other that lie on its plane
+    (within refine_distance_factor times the fit-error threshold) and connect to them, up to this
+    far (metres, at the plane's centre's depth) past their bounding box (0: not at all), before its
+    extent is taken. The blocks that start the fit need most of their pixels with depth, so a
+    wardrobe door's strips beside and above a mirror that returns none (narrower than a block) were
+    left out, and the mirror lay past the door's extent (seed 7979's h07). A mirror's width."""
+
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
     a mirror that holds a person's image; a flat piece of a body or a chair's back is smaller."""
@@ -238,6 +246,8 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
                 clutter = fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
+                if cfg.clutter_grow_m > 0:
+                    clutter = _grown(clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
                 if cfg.clutter_upright_extent:
                     up = up_direction(found)
                     upright = [p for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
@@ -263,6 +273,44 @@ def _upright_walls(planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
 def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> bool:
     """The plane's normal is within max_tilt_deg of horizontal (the plane within it of upright)."""
     return abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) <= np.sin(np.deg2rad(max_tilt_deg))
+
+
+def _grown(planes: list[Plane], points_m: npt.NDArray[np.float32], free: npt.NDArray[np.bool_],
+           fx_px: float, cfg: PlanesConfig) -> list[Plane]:
+    """The planes, each with its mask grown over the `free` pixels (HxW) that lie on its plane and
+    connect to its inliers (8-connected), within cfg.clutter_grow_m of their bounding box (fx_px:
+    the depth camera's focal length); a pixel that is another plane's inlier stays its. Normal,
+    offset and extent as they were (the caller takes the extent from the mask)."""
+    taken = np.zeros_like(free)
+    for plane in planes:
+        taken |= plane.mask
+    height, width = free.shape
+    grown = []
+    for plane in planes:
+        x, y, w, h = cv2.boundingRect(plane.mask.view(np.uint8))
+        g = int(np.ceil(cfg.clutter_grow_m * fx_px / max(float(plane.center_m[2]), 0.1)))
+        window = (slice(max(0, y - g), min(height, y + h + g)), slice(max(0, x - g), min(width, x + w + g)))
+        points = points_m[window]  # hxwx3
+        z = points[..., 2]
+        distance = np.abs(points @ np.asarray(plane.normal, np.float32) + np.float32(plane.offset_m))
+        allowed = cfg.refine_distance_factor * (cfg.fit_rms_at_1m_m * z * z + cfg.fit_rms_floor_m)
+        own = plane.mask[window]
+        candidates = own | (free[window] & ~taken[window] & (z > 0) & (distance <= allowed))
+        count, regions = cv2.connectedComponents(candidates.view(np.uint8), connectivity=8)
+        if count <= 2:  # one region (or none): nothing apart from the inliers to keep out
+            mask_window = candidates
+        else:
+            keep = np.zeros(count, bool)
+            keep[np.unique(regions[own])] = True
+            keep[0] = False
+            mask_window = keep[regions]
+        if np.count_nonzero(mask_window) == plane.pixels:
+            grown.append(plane)
+            continue
+        mask = np.zeros_like(plane.mask)
+        mask[window] = mask_window
+        grown.append(replace(plane, mask=mask, pixels=int(np.count_nonzero(mask))))
+    return grown
 
 
 def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDArray[np.float64]) -> Plane:
