@@ -116,12 +116,20 @@ class PlanesConfig:
     after, takes those back)."""
 
     clutter_grow_m: float = 0.7
-    """A clutter plane's inliers grow over the pixels the layout calls other that lie on its plane
-    (within refine_distance_factor times the fit-error threshold) and connect to them, up to this
-    far (metres, at the plane's centre's depth) past their bounding box (0: not at all), before its
-    extent is taken. The blocks that start the fit need most of their pixels with depth, so a
-    wardrobe door's strips beside and above a mirror that returns none (narrower than a block) were
-    left out, and the mirror lay past the door's extent (seed 7979's h07). A mirror's width."""
+    """A clutter surface's inliers grow over the pixels the layout calls other that lie on its plane
+    (within clutter_grow_distance_factor times the fit-error threshold), lie within two blocks of a
+    hole in the depth (speckle opened away) and connect to them, up to this far (metres, at the
+    plane's centre's depth; 0: not at all) past their bounding box; then its extent is taken again.
+    The blocks that start the fit need most of their pixels with depth, so a wardrobe door's strips
+    beside and above a mirror that returns none (narrower than a block) were left out, and the
+    mirror lay past the door's extent (seed 7979's h07: 85.7 -> 95.1 % of reflections flagged, the
+    other tuning sets unchanged). Only surfaces (clutter_min_size_m before growing) grow, and only
+    beside holes: a person's flat body, grown past the size or over their legs, became a surface
+    that held their own box (seeds 2525's h02, 606's h08: a real person flagged each)."""
+
+    clutter_grow_distance_factor: float = 1.0
+    """See clutter_grow_m: half of refine_distance_factor, since growing goes on from pixel to pixel;
+    with 2.0, 606's real people flagged went 0.4 -> 1.0 % (people in a doorway grown over)."""
 
     clutter_min_size_m: tuple[float, float] = (0.45, 0.7)
     """A clutter plane's extent must be at least this wide and tall (shorter and longer side, metres):
@@ -246,13 +254,15 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
                 clutter = fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
-                if cfg.clutter_grow_m > 0:
-                    clutter = _grown(clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
+                up = up_direction(found)
                 if cfg.clutter_upright_extent:
-                    up = up_direction(found)
                     upright = [p for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
                     clutter = [_upright_extent(p, points_m, up) for p in upright]
                 surfaces = _clutter_surfaces(clutter, found, cfg)
+                if cfg.clutter_grow_m > 0:  # only surfaces grow: a person's flat body grown past the size is none
+                    surfaces = _grown(surfaces, clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
+                    if cfg.clutter_upright_extent:
+                        surfaces = [_upright_extent(p, points_m, up) for p in surfaces]
                 pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
                 found += _clutter_surfaces(pieces, found, cfg)
             planes = fitted = tuple(found)
@@ -275,35 +285,44 @@ def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> 
     return abs(float(np.dot(plane.normal, up))) / float(np.linalg.norm(plane.normal)) <= np.sin(np.deg2rad(max_tilt_deg))
 
 
-def _grown(planes: list[Plane], points_m: npt.NDArray[np.float32], free: npt.NDArray[np.bool_],
-           fx_px: float, cfg: PlanesConfig) -> list[Plane]:
-    """The planes, each with its mask grown over the `free` pixels (HxW) that lie on its plane and
-    connect to its inliers (8-connected), within cfg.clutter_grow_m of their bounding box (fx_px:
-    the depth camera's focal length); a pixel that is another plane's inlier stays its. Normal,
-    offset and extent as they were (the caller takes the extent from the mask)."""
+def _grown(planes: list[Plane], fitted: list[Plane], points_m: npt.NDArray[np.float32],
+           free: npt.NDArray[np.bool_], fx_px: float, cfg: PlanesConfig) -> list[Plane]:
+    """The planes, each with its mask grown over the `free` pixels (HxW) that lie on its plane,
+    within two blocks of a hole in the depth, and connect to its inliers (8-connected), within
+    cfg.clutter_grow_m of their bounding box (fx_px: the depth camera's focal length); a pixel that
+    is an inlier of one of the `fitted` planes (the planes among them) stays its. Normal, offset and
+    extent as they were (the caller takes the extent from the mask)."""
     taken = np.zeros_like(free)
-    for plane in planes:
+    for plane in fitted:
         taken |= plane.mask
+    z = points_m[..., 2]
+    # beside a hole in the depth (speckle dropouts opened away): the strips around a mirror
+    holes = cv2.morphologyEx((z <= 0).view(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    reach = 2 * cfg.block_px + 1
+    beside = cv2.dilate(holes, np.ones((reach, reach), np.uint8)).view(bool)
+    open_px = free & ~taken & (z > 0) & beside  # HxW: pixels a surface may grow over
     height, width = free.shape
     grown = []
     for plane in planes:
         x, y, w, h = cv2.boundingRect(plane.mask.view(np.uint8))
         g = int(np.ceil(cfg.clutter_grow_m * fx_px / max(float(plane.center_m[2]), 0.1)))
         window = (slice(max(0, y - g), min(height, y + h + g)), slice(max(0, x - g), min(width, x + w + g)))
-        points = points_m[window]  # hxwx3
-        z = points[..., 2]
+        rows, columns = np.nonzero(open_px[window])
+        points = points_m[window][rows, columns]  # Nx3
         distance = np.abs(points @ np.asarray(plane.normal, np.float32) + np.float32(plane.offset_m))
-        allowed = cfg.refine_distance_factor * (cfg.fit_rms_at_1m_m * z * z + cfg.fit_rms_floor_m)
+        z_m = points[:, 2]
+        on_plane = distance <= cfg.clutter_grow_distance_factor * (cfg.fit_rms_at_1m_m * z_m * z_m + cfg.fit_rms_floor_m)
+        if not on_plane.any():
+            grown.append(plane)
+            continue
         own = plane.mask[window]
-        candidates = own | (free[window] & ~taken[window] & (z > 0) & (distance <= allowed))
+        candidates = own.copy()
+        candidates[rows[on_plane], columns[on_plane]] = True
         count, regions = cv2.connectedComponents(candidates.view(np.uint8), connectivity=8)
-        if count <= 2:  # one region (or none): nothing apart from the inliers to keep out
-            mask_window = candidates
-        else:
-            keep = np.zeros(count, bool)
-            keep[np.unique(regions[own])] = True
-            keep[0] = False
-            mask_window = keep[regions]
+        keep = np.zeros(count, bool)
+        keep[np.unique(regions[own])] = True
+        keep[0] = False
+        mask_window = keep[regions]
         if np.count_nonzero(mask_window) == plane.pixels:
             grown.append(plane)
             continue
@@ -325,7 +344,9 @@ def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDA
         return plane
     across /= length
     axes = np.stack([across, np.cross(normal, across)])  # 2x3: horizontal, upright in the plane
-    uv = (points_m[plane.mask].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
+    x, y, width, height = cv2.boundingRect(plane.mask.view(np.uint8))  # indexing a crop: ~5x faster
+    window = (slice(y, y + height), slice(x, x + width))
+    uv = (points_m[window][plane.mask[window]].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
     return replace(plane, extent_m=_rectangle_m(plane.center_m, axes, uv))
 
 
