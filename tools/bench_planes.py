@@ -1,6 +1,6 @@
 """Benchmark of the planes stage: ms per 512x424 frame on one core, masked to walls and unmasked.
 
-    python tools/bench_planes.py [--repeats 50] [--synth DIR]
+    python tools/bench_planes.py [--repeats 50] [--synth DIR] [--stage MCAP ...]
 
 Frames: the ray-cast living room of the tests (Kinect v2 intrinsics, noise 1 mm at 1 m growing as z²) and
 the real Kinect v2 room corner (ESANet sample). "walls" masks the synthetic frame by its wall labels (54 % of
@@ -12,6 +12,10 @@ points; `frame` adds `depth_to_points_m` (what the stage does once per frame). T
 frames, the angles between the dominant planes and their RMS errors. With `--synth DIR` (households written
 by `python -m pipeline synth`, with their `.layout.parquet` truth), also fits walls, floor and ceiling on
 the truth labels of up to `--synth-frames` frames per recording and compares with the truth planes.
+With `--stage MCAP ...`, also times the planes stage itself (walls, floor, ceiling, then the clutter
+surfaces) on every 4th frame of those recordings, segmented by the shipped layout net (reuse off: every
+frame fitted anew), with and without the clutter surfaces' growth (PlanesConfig.clutter_grow_m),
+alternating in blocks so that the host's swings hit both alike.
 """
 
 from __future__ import annotations
@@ -74,6 +78,8 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--synth", type=Path, default=None, metavar="DIR", help="synthesized households")
     parser.add_argument("--synth-frames", type=int, default=4, help="frames per recording (default %(default)s)")
+    parser.add_argument("--stage", type=Path, nargs="*", default=[], metavar="MCAP",
+                        help="recordings to time the planes stage on")
     args = parser.parse_args()
     cfg = PlanesConfig()
     intrinsics = Intrinsics.kinect2_depth()
@@ -110,7 +116,35 @@ def main() -> int:
         report_real(cfg)
     if args.synth is not None:
         report_synth(args.synth, args.synth_frames, cfg)
+    if args.stage:
+        report_stage(args.stage, cfg)
     return 0
+
+
+def report_stage(paths: list[Path], cfg: PlanesConfig) -> None:
+    """The planes stage's ms per frame (every frame fitted anew) on layouts of recorded frames."""
+    from dataclasses import replace
+
+    from recordings.reader import DecodeConfig, RecordingReport, read_frames
+    from stages.layout import LayoutConfig, LayoutModel, segment_layout
+    from stages.planes import fit_planes_stage
+
+    layout_cfg = replace(LayoutConfig(), reuse=False)
+    model = LayoutModel.from_config(layout_cfg)
+    frames = []
+    for path in paths:
+        decoded = read_frames(path, DecodeConfig(), RecordingReport(path))
+        frames += [f for i, f in enumerate(segment_layout(decoded, model, layout_cfg)) if i % 4 == 0]
+    variants = {"shipped": replace(cfg, reuse=False), "without growth": replace(cfg, reuse=False, clutter_grow_m=0.0)}
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    for name, variant in variants.items():  # warm up
+        list(fit_planes_stage(iter(frames[:2]), variant))
+    for _ in range(3):
+        for name, variant in variants.items():
+            times[name] += [f.timings_ms["planes"] for f in fit_planes_stage(iter(frames), variant)]
+    for name, ms in times.items():
+        print(f"planes stage, {name}: median {np.median(ms):.2f} ms, mean {np.mean(ms):.2f} ms per frame "
+              f"({len(frames)} frames x 3)")
 
 
 def report_synth(root: Path, frames_per_recording: int, cfg: PlanesConfig) -> None:

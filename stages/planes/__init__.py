@@ -260,9 +260,10 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                     clutter = [_upright_extent(p, points_m, up) for p in upright]
                 surfaces = _clutter_surfaces(clutter, found, cfg)
                 if cfg.clutter_grow_m > 0:  # only surfaces grow: a person's flat body grown past the size is none
-                    surfaces = _grown(surfaces, clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
-                    if cfg.clutter_upright_extent:
-                        surfaces = [_upright_extent(p, points_m, up) for p in surfaces]
+                    grown = _grown(surfaces, clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
+                    if cfg.clutter_upright_extent:  # the extent again where the mask grew
+                        grown = [g if g is p else _upright_extent(g, points_m, up) for g, p in zip(grown, surfaces)]
+                    surfaces = grown
                 pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
                 found += _clutter_surfaces(pieces, found, cfg)
             planes = fitted = tuple(found)
@@ -354,7 +355,8 @@ def _rectangle_m(center_m: npt.NDArray[np.float64], axes: npt.NDArray[np.float64
                  uv: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """(4, 3): the corners of the rectangle along `axes` (2x3, unit, in the plane) about center_m
     that bounds the in-plane coordinates `uv` (Nx2)."""
-    (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
+    across = np.ascontiguousarray(uv.T)  # 2xN: numpy reduces a row ~10x faster than a column of Nx2
+    (u0, v0), (u1, v1) = across.min(axis=1), across.max(axis=1)
     return center_m + np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]]) @ axes
 
 
