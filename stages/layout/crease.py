@@ -283,11 +283,17 @@ def _refine(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16],
                     continue
                 want = CEILING if i < crease else WALL
                 if label != want:
-                    wall_heat = heatmaps[WALL, i, j]
-                    heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
-                    heatmaps[CEILING, i, j] = wall_heat
+                    _swap_wall_ceiling(heatmaps, i, j)
                     changed += 1
     return changed
+
+
+@njit(cache=True, inline="always")
+def _swap_wall_ceiling(heatmaps: npt.NDArray[np.float32], i: int, j: int) -> None:
+    """A pixel's wall and ceiling heat values swapped: the one label changes, the maps stay maps."""
+    wall_heat = heatmaps[WALL, i, j]
+    heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
+    heatmaps[CEILING, i, j] = wall_heat
 
 
 @njit(cache=True, inline="always")
@@ -400,17 +406,13 @@ def _refine_top(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint
                     continue
                 if i >= split and label != CEILING:  # into the ceiling
                     if label == WALL:
-                        wall_heat = heatmaps[WALL, i, j]
-                        heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
-                        heatmaps[CEILING, i, j] = wall_heat
+                        _swap_wall_ceiling(heatmaps, i, j)
                     else:
                         heatmaps[CEILING, i, j] = threshold
                     changed += 1
                 elif i < split and label == CEILING:  # out of it, to what lies above
                     if upper_label == WALL:
-                        wall_heat = heatmaps[WALL, i, j]
-                        heatmaps[WALL, i, j] = heatmaps[CEILING, i, j]
-                        heatmaps[CEILING, i, j] = wall_heat
+                        _swap_wall_ceiling(heatmaps, i, j)
                     else:
                         heatmaps[CEILING, i, j] = min(heatmaps[CEILING, i, j], np.float32(0.5) * threshold)
                     changed += 1
