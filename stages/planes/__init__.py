@@ -119,13 +119,14 @@ class PlanesConfig:
     """A clutter surface's inliers grow over the pixels the layout calls other that lie on its plane
     (within clutter_grow_distance_factor times the fit-error threshold), lie within two blocks of a
     hole in the depth (speckle opened away) and connect to them, up to this far (metres, at the
-    plane's centre's depth; 0: not at all) past their bounding box; then its extent is taken again.
-    The blocks that start the fit need most of their pixels with depth, so a wardrobe door's strips
-    beside and above a mirror that returns none (narrower than a block) were left out, and the
-    mirror lay past the door's extent (seed 7979's h07: 85.7 -> 95.1 % of reflections flagged, the
-    other tuning sets unchanged). Only surfaces (clutter_min_size_m before growing) grow, and only
-    beside holes: a person's flat body, grown past the size or over their legs, became a surface
-    that held their own box (seeds 2525's h02, 606's h08: a real person flagged each)."""
+    plane's centre's depth; 0: not at all) past their bounding box; then (with clutter_upright_extent)
+    its extent is taken again. The blocks that start the fit need most of their pixels with depth, so
+    a wardrobe door's strips beside and above a mirror that returns none (narrower than a block) were
+    left out, and the mirror lay past the door's extent (seed 7979's h07: 85.7 -> 95.1 % of
+    reflections flagged, the other tuning sets unchanged). Only surfaces (clutter_min_size_m before
+    growing) grow, and only beside holes: a person's flat body, grown past the size or over their
+    legs, became a surface that held their own box (seeds 2525's h02, 606's h08: a real person
+    flagged each)."""
 
     clutter_grow_distance_factor: float = 1.0
     """See clutter_grow_m: half of refine_distance_factor, since growing goes on from pixel to pixel;
