@@ -329,6 +329,7 @@ def _refine_top(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint
     use_upper = np.empty(capacity, np.bool_)
     ceiling_plane = np.zeros(3)
     upper_plane = np.zeros(3)
+    sides = np.empty(2 * band_px + 1, np.int64)  # per row of a column's band: _side
     for first in range(0, width, block_px):
         last = min(first + block_px, width)
         columns = 0
@@ -390,12 +391,12 @@ def _refine_top(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint
             # cost of splitting at lo: every pixel of the band on the ceiling's side
             cost = 0
             for i in range(lo, hi):
-                cost += _side(depth_mm[i, j], ceiling_plane, upper_plane, j - origin_u, i - origin_v,
-                              separation_sigmas * noise) < 0
+                sides[i - lo] = _side(depth_mm[i, j], ceiling_plane, upper_plane, j - origin_u, i - origin_v,
+                                      separation_sigmas * noise)
+                cost += sides[i - lo] < 0
             best_cost, split = cost, lo
             for i in range(lo, hi):  # split at i + 1: row i goes to the surface above
-                side = _side(depth_mm[i, j], ceiling_plane, upper_plane, j - origin_u, i - origin_v,
-                             separation_sigmas * noise)
+                side = sides[i - lo]
                 cost += (side > 0) - (side < 0)
                 if cost < best_cost or (cost == best_cost and abs(i + 1 - t) < abs(split - t)):
                     best_cost, split = cost, i + 1

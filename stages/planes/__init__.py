@@ -254,19 +254,20 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
             if cfg.fit_clutter:
-                clutter = fit_planes(points_m, labels == 0, CLUTTER_PLANE_LABEL, cfg)
+                other = labels == 0  # HxW
+                clutter = fit_planes(points_m, other, CLUTTER_PLANE_LABEL, cfg)
                 up = up_direction(found)
                 if cfg.clutter_upright_extent:
                     upright = [p for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
                     clutter = [_upright_extent(p, points_m, up) for p in upright]
-                surfaces = _clutter_surfaces(clutter, found, cfg)
-                if cfg.clutter_grow_m > 0:  # only surfaces grow: a person's flat body grown past the size is none
-                    grown = _grown(surfaces, clutter, points_m, labels == 0, frame.depth_intrinsics.fx, cfg)
+                surfaces = _clutter_surfaces(clutter, up, cfg)
+                if cfg.clutter_grow_m > 0 and surfaces:  # only surfaces grow: a person's flat body grown past the size is none
+                    grown = _grown(surfaces, clutter, points_m, other, frame.depth_intrinsics.fx, cfg)
                     if cfg.clutter_upright_extent:  # the extent again where the mask grew
                         grown = [g if g is p else _upright_extent(g, points_m, up) for g, p in zip(grown, surfaces)]
                     surfaces = grown
                 pieces = [piece for plane in surfaces for piece in _split_apart(plane, points_m, cfg)]
-                found += _clutter_surfaces(pieces, found, cfg)
+                found += _clutter_surfaces(pieces, up, cfg)
             planes = fitted = tuple(found)
         last = (labels, planes)
         ms = (time.perf_counter() - start) * 1e3
@@ -412,11 +413,10 @@ def _split_apart(plane: Plane, points_m: npt.NDArray[np.float32], cfg: PlanesCon
     return sorted(split, key=lambda q: -q.pixels)
 
 
-def _clutter_surfaces(planes: list[Plane], layout_planes: list[Plane], cfg: PlanesConfig) -> list[Plane]:
+def _clutter_surfaces(planes: list[Plane], up: npt.NDArray[np.float64], cfg: PlanesConfig) -> list[Plane]:
     """The clutter planes that could hold a mirror: upright (normal within clutter_max_tilt_deg of
-    horizontal, up as recordings.geometry.up_direction gives it) and at least clutter_min_size_m in
-    extent."""
-    up = up_direction(layout_planes)
+    horizontal; `up`, the room's, from recordings.geometry.up_direction of the layout's planes) and
+    at least clutter_min_size_m in extent."""
     kept = []
     for plane in planes:
         if not _upright(plane, up, cfg.clutter_max_tilt_deg):
