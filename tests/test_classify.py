@@ -1116,3 +1116,23 @@ def test_a_mirror_image_beyond_the_depth_cameras_view_at_the_color_images_side_i
     v = classify_frame(scene.depth_mm, boxes, scene.planes, registration, CFG)
     assert v.verdict == ("real", "reflected") and v.pair_index[1] == 0
     assert v.point_m[1, 0] == pytest.approx(2 * 1.9 - v.point_m[0, 0], abs=0.02)
+
+
+def test_a_second_larger_box_of_an_image_in_a_wardrobe_mirror_is_a_reflection_too() -> None:
+    # the wardrobe door of the first test, the image at z 4 in its mirror (the reflected room beyond
+    # 4.2 m returns nothing), and a second, larger box of the same image that takes in the door
+    # around the mirror (a detector's duplicate): the door is its near mode; without the door's
+    # pixels its nearest surface is the image, which the tight box owns. Looking past that "person
+    # in front" would leave nothing but the door, and the larger box real; the owner is an image
+    # judged in the mirror, so the surface is the larger box's too, whichever box comes first
+    door = panel(2.5, (-0.6, 0.6), (-1.0, 1.0), ((-0.3, 0.3), (-0.7, 0.7)))
+    scene = beyond_range(clutter_scene(door, (0.0, 0.1, 4.0)), 4.2)
+    tight = scene.boxes[0]
+    middle, half = (tight[:2] + tight[2:]) / 2, (tight[2:] - tight[:2]) / 2
+    larger = np.concatenate([middle - half * [3.0, 1.4], middle + half * [3.0, 1.4]])
+    alone = verdicts_of(dataclasses.replace(scene, boxes=larger[None]), NO_FRAME)
+    assert alone.verdict == ("real",) and alone.point_m[0, 2] == pytest.approx(2.5, abs=0.05)  # the door
+    for boxes in (np.stack([tight, larger]), np.stack([larger, tight])):
+        v = verdicts_of(dataclasses.replace(scene, boxes=boxes), CLUTTER)
+        assert v.verdict == ("reflected", "reflected")
+        assert v.point_m[:, 2] == pytest.approx([3.85, 3.85], abs=0.05)  # the image's front
