@@ -135,7 +135,9 @@ def report_stage(paths: list[Path], cfg: PlanesConfig) -> None:
     for path in paths:
         decoded = read_frames(path, DecodeConfig(), RecordingReport(path))
         frames += [f for i, f in enumerate(segment_layout(decoded, model, layout_cfg)) if i % 4 == 0]
-    variants = {"shipped": replace(cfg, reuse=False), "without growth": replace(cfg, reuse=False, clutter_grow_m=0.0)}
+    variants = {"shipped": replace(cfg, reuse=False),
+                "growth beside holes only": replace(cfg, reuse=False, clutter_grow_behind_m=0.0),
+                "without growth": replace(cfg, reuse=False, clutter_grow_m=0.0)}
     times: dict[str, list[float]] = {name: [] for name in variants}
     for name, variant in variants.items():  # warm up
         list(fit_planes_stage(iter(frames[:2]), variant))

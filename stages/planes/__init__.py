@@ -128,6 +128,11 @@ class PlanesConfig:
     legs, became a surface that held their own box (seeds 2525's h02, 606's h08: a real person
     flagged each)."""
 
+    clutter_grow_behind_m: float = 0.3
+    """Besides holes, a surface grows beside pixels that lie behind its plane by more than this
+    (a region: opened as the holes are): a mirror set in a door that returns the room it shows, not
+    nothing (seed 7979's h02: the strip of door right of such a mirror). 0: holes only."""
+
     clutter_grow_distance_factor: float = 1.0
     """See clutter_grow_m: half of refine_distance_factor, since growing goes on from pixel to pixel;
     with 2.0, 606's real people flagged went 0.4 -> 1.0 % (people in a doorway grown over)."""
@@ -291,7 +296,8 @@ def _upright(plane: Plane, up: npt.NDArray[np.float64], max_tilt_deg: float) -> 
 def _grown(planes: list[Plane], fitted: list[Plane], points_m: npt.NDArray[np.float32],
            free: npt.NDArray[np.bool_], fx_px: float, cfg: PlanesConfig) -> list[Plane]:
     """The planes, each with its mask grown over the `free` pixels (HxW) that lie on its plane,
-    within two blocks of a hole in the depth, and connect to its inliers (8-connected), within
+    within two blocks of a hole in the depth or of pixels behind the plane (cfg.clutter_grow_behind_m),
+    and connect to its inliers (8-connected), within
     cfg.clutter_grow_m of their bounding box (fx_px: the depth camera's focal length); a pixel that
     is an inlier of one of the `fitted` planes (the planes among them) stays its. Normal, offset and
     extent as they were (the caller takes the extent from the mask)."""
@@ -300,19 +306,26 @@ def _grown(planes: list[Plane], fitted: list[Plane], points_m: npt.NDArray[np.fl
         taken |= plane.mask
     z = points_m[..., 2]
     # beside a hole in the depth (speckle dropouts opened away): the strips around a mirror
-    holes = cv2.morphologyEx((z <= 0).view(np.uint8), cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
-    reach = 2 * cfg.block_px + 1
-    beside = cv2.dilate(holes, np.ones((reach, reach), np.uint8)).view(bool)
-    open_px = free & ~taken & (z > 0) & beside  # HxW: pixels a surface may grow over
+    speck = np.ones((5, 5), np.uint8)
+    holes = cv2.morphologyEx((z <= 0).view(np.uint8), cv2.MORPH_OPEN, speck)
+    near = np.ones((2 * cfg.block_px + 1,) * 2, np.uint8)
+    beside = cv2.dilate(holes, near).view(bool)
+    open_px = free & ~taken & (z > 0)  # HxW: pixels a surface may grow over, beside a hole
     height, width = free.shape
     grown = []
     for plane in planes:
         x, y, w, h = cv2.boundingRect(plane.mask.view(np.uint8))
         g = int(np.ceil(cfg.clutter_grow_m * fx_px / max(float(plane.center_m[2]), 0.1)))
         window = (slice(max(0, y - g), min(height, y + h + g)), slice(max(0, x - g), min(width, x + w + g)))
-        rows, columns = np.nonzero(open_px[window])
+        normal, offset = np.asarray(plane.normal, np.float32), np.float32(plane.offset_m)
+        beside_w = beside[window]
+        if cfg.clutter_grow_behind_m > 0:  # or beside what lies behind the plane: a mirror's image
+            signed = points_m[window] @ normal + offset  # h x w; the camera's side positive
+            behind = ((signed < -cfg.clutter_grow_behind_m) & (z[window] > 0)).view(np.uint8)
+            beside_w = beside_w | cv2.dilate(cv2.morphologyEx(behind, cv2.MORPH_OPEN, speck), near).view(bool)
+        rows, columns = np.nonzero(open_px[window] & beside_w)
         points = points_m[window][rows, columns]  # Nx3
-        distance = np.abs(points @ np.asarray(plane.normal, np.float32) + np.float32(plane.offset_m))
+        distance = np.abs(points @ normal + offset)
         z_m = points[:, 2]
         on_plane = distance <= cfg.clutter_grow_distance_factor * (cfg.fit_rms_at_1m_m * z_m * z_m + cfg.fit_rms_floor_m)
         if not on_plane.any():
