@@ -367,3 +367,29 @@ def test_a_door_grows_over_the_strips_beside_a_mirror_that_returns_no_depth() ->
     assert grown.pixels > fitted.pixels
     assert not (grown.mask & (labels != 0)).any()  # over pixels of other only: not the wall, nor the floor
     assert np.allclose(grown.normal, fitted.normal) and grown.offset_m == fitted.offset_m
+
+
+def test_a_door_grows_over_the_strips_beside_a_mirror_that_shows_the_room() -> None:
+    # the same door, its mirror returning the room it shows (1.5 m behind the door) instead of
+    # nothing: the strips grow beside what lies behind the door's plane, as beside a hole
+    from stages.classify.scenes import Quad, render, wall_z
+
+    x0, x1, y0, y1 = -1.8, -0.6, -0.8, 1.2
+    mx0, mx1, my0, my1 = -1.1, -0.63, -0.75, 1.15
+    quads = [wall_z(5.0, (-4.0, 4.0), (-1.5, 1.2)), Quad((0.0, 1.2, 3.0), (1, 0, 0), (0, 0, 1), 4.0, 2.5, "floor"),
+             wall_z(3.0, (x0, x1), (y0, y1), "other"), wall_z(2.999, (mx0, mx1), (my0, my1), "other")]
+    depth_mm, index = render(quads, K)
+    depth_mm[index == 3] = 4500  # the room in the mirror, behind the door
+    code = {"wall": 1, "floor": 2, "other": 0}
+    labels = np.vectorize(lambda i: code[quads[i].label] if i >= 0 else 0)(index).astype(np.uint8)
+    frame = frame_of(depth_mm, one_hot_layout(labels))
+
+    def door(cfg: PlanesConfig):
+        return [p for p in next(fit_planes_stage(iter([frame]), cfg)).planes
+                if p.label == "clutter" and abs(float(p.center_m[2]) - 3.0) < 0.2]
+
+    (grown,) = door(CFG)
+    (holes_only,) = door(PlanesConfig(clutter_grow_behind_m=0.0))
+    assert float(np.asarray(holes_only.extent_m)[:, 0].max()) < mx0 + 0.1  # no hole: no growth
+    assert float(np.asarray(grown.extent_m)[:, 0].max()) > x1 - 0.02  # the whole door
+    assert not (grown.mask & (index == 3)).any()  # not over the mirror's image
