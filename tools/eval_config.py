@@ -3,6 +3,7 @@ fields overridden, then `pipeline eval` (Table I and the flag rates).
 
     python tools/eval_config.py SYNTH OUT [FIELD=VALUE ...]     # e.g. mode_fraction=0.6
     python tools/eval_config.py SYNTH OUT layout.reuse=False     # a LayoutConfig field
+    python tools/eval_config.py SYNTH OUT planes.clutter_grow_m=0  # a PlanesConfig field
 
 Tune on seeds 101 / 202 / 505 (`python -m pipeline synth --households 6 --seconds 20 --fps 5 --seed 101
 --layout-every 1 --out SYNTH`) and 606 (`--households 10`); run the held-out seed 9001 once, with the
@@ -37,11 +38,15 @@ def main() -> int:
     assert cfg.classify is not None
     pairs = sys.argv[3:]
     layout_pairs = [p.removeprefix("layout.") for p in pairs if p.startswith("layout.")]
-    classify_pairs = [p for p in pairs if not p.startswith("layout.")]
+    planes_pairs = [p.removeprefix("planes.") for p in pairs if p.startswith("planes.")]
+    classify_pairs = [p for p in pairs if not p.startswith(("layout.", "planes."))]
     cfg = dataclasses.replace(cfg, classify=with_overrides(cfg.classify, classify_pairs))
     if layout_pairs:
         assert cfg.layout is not None
         cfg = dataclasses.replace(cfg, layout=with_overrides(cfg.layout, layout_pairs))
+    if planes_pairs:
+        assert cfg.planes is not None
+        cfg = dataclasses.replace(cfg, planes=with_overrides(cfg.planes, planes_pairs))
     out.mkdir(parents=True, exist_ok=True)
     summary = run_local(plan_units(expand_inputs([synth]), args.window_s, cfg.decode), out, cfg, progress=False)
     print(summary.text())
