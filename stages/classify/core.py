@@ -886,49 +886,52 @@ def _judge_in_surfaces(
         return
     tight = replace(cfg, extent_tolerance_m=cfg.clutter_extent_tolerance_m)
     surfaces_excluded: npt.NDArray[np.bool_] | None = None
-    looked_past: dict[int, int] = {}  # box -> the overlapping box whose person it looked past
+    find_point = _kernel_point if kernel else _numpy_point
+
+    def judge_one(i: int) -> int | None:
+        """Box i, in place; the overlapping box whose person it looked past, if any."""
+        nonlocal surfaces_excluded
+        holding = surfaces_holding_box(boxes[i], surfaces, registration, tight.extent_tolerance_m)
+        if not holding and cfg.clutter_image_tolerance_m > cfg.clutter_extent_tolerance_m:
+            holding = [row for row in surfaces_holding_box(boxes[i], surfaces, registration,
+                                                           cfg.clutter_image_tolerance_m)
+                       if _within_surface_image(boxes[i], planes[surfaces.plane_index[row]], registration)]
+        if not holding:
+            return None
+        if surfaces_excluded is None and walls_excluded is not None:
+            # the surfaces' inliers besides the walls' (the band test alone leaves a door's pixels
+            # that lie off its plane by more than the band, at range)
+            surfaces_excluded = walls_excluded.copy()
+            for index in surfaces.plane_index.tolist():
+                mask = planes[index].mask
+                if mask is not None and mask.shape == surfaces_excluded.shape:
+                    surfaces_excluded |= mask
+        point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
+        owner = None if not cfg.claim_overlaps else _overlapping_owner(
+            point, i, boxes, points, known, cfg.mode_half_width_m)
+        if owner is not None and verdict[owner] == "reflected":
+            owner = None  # an image judged in the mirror already: the surface is this box's too
+        if owner is not None:  # without the door, the near mode is a person in front: look past them
+            point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg,
+                               (boxes[owner], float(points[owner, 2])))[0]
+        if not np.isfinite(point).all():
+            hidden_z_m = None if owner is None else float(points[owner, 2])
+            row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg, hidden_z_m)
+            if row is not None:  # the "person" was the door, around a mirror that returns nothing
+                verdict[i], margin_m[i], points[i] = "reflected", np.nan, np.nan
+                plane_index[i], deciding[i], known[i] = surfaces.plane_index[row], -1, False
+            return owner
+        behind = judge(point[None], surfaces, tight, kernel)
+        row = int(behind.deciding[0])
+        if behind.reflected[0] and row in holding:
+            verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
+            plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+        return owner
+
     pending = [i for i in np.flatnonzero(known).tolist() if verdict[i] == "real"]
     for _ in range(2):  # once more for a box that looked past an image judged after it
-        for i in pending:
-            holding = surfaces_holding_box(boxes[i], surfaces, registration, tight.extent_tolerance_m)
-            if not holding and cfg.clutter_image_tolerance_m > cfg.clutter_extent_tolerance_m:
-                holding = [row for row in surfaces_holding_box(boxes[i], surfaces, registration,
-                                                               cfg.clutter_image_tolerance_m)
-                           if _within_surface_image(boxes[i], planes[surfaces.plane_index[row]], registration)]
-            if not holding:
-                continue
-            if surfaces_excluded is None and walls_excluded is not None:
-                # the surfaces' inliers besides the walls' (the band test alone leaves a door's pixels
-                # that lie off its plane by more than the band, at range)
-                surfaces_excluded = walls_excluded.copy()
-                for index in surfaces.plane_index.tolist():
-                    mask = planes[index].mask
-                    if mask is not None and mask.shape == surfaces_excluded.shape:
-                        surfaces_excluded |= mask
-            find_point = _kernel_point if kernel else _numpy_point
-            point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg)[0]
-            owner = None if not cfg.claim_overlaps else _overlapping_owner(
-                point, i, boxes, points, known, cfg.mode_half_width_m)
-            if owner is not None and verdict[owner] == "reflected":
-                owner = None  # an image judged in the mirror already: the surface is this box's too
-            if owner is not None:  # without the door, the near mode is a person in front: look past them
-                looked_past[i] = owner
-                point = find_point(depth_mm, boxes[i], surfaces_excluded, surfaces, registration, cfg,
-                                   (boxes[owner], float(points[owner, 2])))[0]
-            if not np.isfinite(point).all():
-                hidden_z_m = None if owner is None else float(points[owner, 2])
-                row = _door_without_depth(depth_mm, boxes[i], points[i], surfaces, holding, registration, cfg, hidden_z_m)
-                if row is not None:  # the "person" was the door, around a mirror that returns nothing
-                    verdict[i], margin_m[i], points[i] = "reflected", np.nan, np.nan
-                    plane_index[i], deciding[i], known[i] = surfaces.plane_index[row], -1, False
-                continue
-            behind = judge(point[None], surfaces, tight, kernel)
-            row = int(behind.deciding[0])
-            if behind.reflected[0] and row in holding:
-                verdict[i], margin_m[i], points[i] = "reflected", behind.margin_m[0], point
-                plane_index[i], deciding[i] = surfaces.plane_index[row], -1
+        looked_past = {i: owner for i in pending if (owner := judge_one(i)) is not None}
         pending = [i for i, owner in looked_past.items() if verdict[i] == "real" and verdict[owner] == "reflected"]
-        looked_past = {}
         if not pending:
             break
 

@@ -310,7 +310,7 @@ def _grown(planes: list[Plane], fitted: list[Plane], points_m: npt.NDArray[np.fl
     holes = cv2.morphologyEx((z <= 0).view(np.uint8), cv2.MORPH_OPEN, speck)
     near = np.ones((2 * cfg.block_px + 1,) * 2, np.uint8)
     beside = cv2.dilate(holes, near).view(bool)
-    open_px = free & ~taken & (z > 0)  # HxW: pixels a surface may grow over, beside a hole
+    open_px = free & ~taken & (z > 0)  # HxW: pixels a surface may grow over (if beside: below)
     height, width = free.shape
     grown = []
     for plane in planes:
