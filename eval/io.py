@@ -34,6 +34,7 @@ OPTIONAL_DETECTION_COLUMNS: dict[str, type[pl.DataType]] = {
     "pair": pl.Int32,
     "track": pl.Int32,
     "verdict_from_track": pl.Boolean,
+    "verdict_smoothed": pl.Boolean,
 }
 
 TRUTH_COLUMNS: dict[str, type[pl.DataType]] = {

@@ -40,6 +40,7 @@ DETECTION_SCHEMA = pa.schema([
     ("pair", pa.int32()),
     ("track", pa.int32()),
     ("verdict_from_track", pa.bool_()),
+    ("verdict_smoothed", pa.bool_()),
 ])
 
 FRAME_SCHEMA = pa.schema(
@@ -143,12 +144,12 @@ class ParquetSink:
                 plane = verdicts.plane_index.tolist()
                 point = verdicts.point_m
                 pair, track = verdicts.pair_index.tolist(), verdicts.track_id.tolist()
-                from_track = verdicts.from_track.tolist()
+                from_track, smoothed = verdicts.from_track.tolist(), verdicts.smoothed.tolist()
             else:
                 verdict = verdict_infinite = ["unknown"] * count
                 margin = [None] * count
                 plane = pair = track = [-1] * count
-                from_track = [False] * count
+                from_track = smoothed = [False] * count
                 point = np.full((count, 3), np.nan, np.float32)
             self.detections.extend({
                 "recording": [frame.recording] * count,
@@ -172,6 +173,7 @@ class ParquetSink:
                 "pair": pair,
                 "track": track,
                 "verdict_from_track": from_track,
+                "verdict_smoothed": smoothed,
             })
             self.detection_rows += count
         planes = frame.planes or ()

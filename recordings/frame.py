@@ -181,6 +181,7 @@ class Verdicts:
     pair_index: npt.NDArray[np.int32]  # (N,) index of the real detection a reflection mirrors, -1
     track_id: npt.NDArray[np.int32]  # (N,) tracker id, -1 if untracked
     from_track: npt.NDArray[np.bool_]  # (N,) verdict carried along the track (this frame's was unknown)
+    smoothed: npt.NDArray[np.bool_]  # (N,) the track's majority overrode this frame's known verdict
 
 
 @dataclass(frozen=True, slots=True)

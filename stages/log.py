@@ -322,6 +322,8 @@ class RerunLogger:
             margin = float(verdicts.margin_m[index]) if verdicts is not None else float("nan")
             if verdicts is not None and verdicts.from_track[index]:  # carried along the track: no margin
                 labels.append(f"{verdict} {detections.scores[index]:.2f} (track)")
+            elif verdicts is not None and verdicts.smoothed[index]:  # the track's majority, not this frame's
+                labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m (smoothed)")
             else:
                 labels.append(f"{verdict} {detections.scores[index]:.2f} {margin:+.2f} m")
             colors.append(VERDICT_RGBA[verdict])

@@ -928,12 +928,16 @@ def test_smoothing_votes_away_a_single_flipped_frame() -> None:
     sequence = ["reflected"] * 4 + ["real"] + ["reflected"] * 2
     for window, expected_fifth in ((5, "reflected"), (0, "real")):
         tracker = Tracker(smooth_window=window)
-        out = []
+        out, smoothed = [], []
         for i, verdict in enumerate(sequence):
             ids = tracker.update(i, box)
-            out.append(tracker.judge(ids, one_verdict(verdict)).verdict[0])
+            judged = tracker.judge(ids, one_verdict(verdict, "real"))
+            out.append(judged.verdict[0])
+            smoothed.append(bool(judged.smoothed[0]))
+            assert judged.verdict_infinite == ("real",)  # the paper's rule stays per frame
         assert out[4] == expected_fifth
         assert out[:4] == ["reflected"] * 4
+        assert smoothed == [i == 4 and window > 1 for i in range(len(sequence))]  # marked where it overrode
 
 
 def test_track_fill_carries_the_last_known_verdict_of_each_rule_and_marks_it() -> None:

@@ -44,8 +44,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-mirror-image-check", action="store_true",
                    help="leave `unknown` a box without depth where a real person's mirror image across a wall "
                         "falls, see ClassifyConfig.mirror_image_check")
-    p.add_argument("--smooth-window", type=int, default=0,
-                   help="smooth verdicts along each track over this many frames (majority); 0: off")
+    p.add_argument("--smooth-window", type=int, default=9,
+                   help="smooth verdicts along each track over this many frames (majority); 0: off (default 9)")
     p.add_argument("--no-track-fill", action="store_true",
                    help="keep `unknown` where the depth does not see a tracked detection, instead of its "
                         "track's last known verdict (ClassifyConfig.track_fill)")

@@ -256,8 +256,14 @@ class ClassifyConfig:
     """Smallest box IoU that continues a track."""
     track_max_age_frames: int = 5
     """A track unseen for more frames than this ends."""
-    smooth_window: int = 0
-    """Majority vote of the last n known verdicts along a track (0 or 1: off)."""
+    smooth_window: int = 9
+    """Majority vote of the last n known verdicts along a track, this frame's included (0 or 1:
+    off; ties keep this frame's). Only `verdict`: `verdict_infinite`, the paper's rule, stays per
+    frame. Chosen in session 14 on the twelve tuning sets (synthetic recordings at 5 fps), against
+    no smoothing: window 5 +30 reflections flagged and 7 real people fewer, window 9 +29 and 16
+    fewer (1313 97.1 -> 97.8 % and real people 1.0 -> 0.7 %, 3434 93.1 -> 95.3 % and 2.0 -> 1.6 %,
+    808 98.2 -> 99.0 %, 7979 95.4 -> 94.5 %); docs/classify_e2e.md. A window in frames: 9 is 1.8 s at
+    5 fps and 0.3 s at a Kinect's 30."""
     track_fill: bool = True
     """An `unknown` verdict of a tracked detection in a frame that was judged takes its track's
     last known verdict (the majority of the last smooth_window ones when smoothing), for both rules,

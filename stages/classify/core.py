@@ -567,6 +567,7 @@ def unknown_verdicts(count: int) -> Verdicts:
         pair_index=np.full(count, -1, np.int32),
         track_id=np.full(count, -1, np.int32),
         from_track=np.zeros(count, bool),
+        smoothed=np.zeros(count, bool),
     )
 
 
@@ -1177,4 +1178,5 @@ def classify_frame(
         pair_index=pairs,
         track_id=np.full(count, -1, np.int32),
         from_track=np.zeros(count, bool),
+        smoothed=np.zeros(count, bool),
     )

@@ -105,11 +105,12 @@ class Tracker:
     def judge(self, track_ids: npt.NDArray[np.int32], verdicts: Verdicts) -> Verdicts:
         """Record this frame's known verdicts (both rules) on their tracks, then per detection:
         with smooth_window > 1 the majority of its track's last known verdicts (ties keep this
-        frame's); with fill_unknown, an `unknown` takes that majority (the last known verdict
-        when not smoothing) and is marked in `from_track`. Returns verdicts with `track_id` set."""
+        frame's), marked in `smoothed` where it differs from this frame's; with fill_unknown, an
+        `unknown` takes that majority (the last known verdict when not smoothing) and is marked in
+        `from_track`. Returns verdicts with `track_id` set."""
         by_id = {t.track_id: t for t in self._tracks}
         verdict, infinite = list(verdicts.verdict), list(verdicts.verdict_infinite)
-        from_track = verdicts.from_track.copy()
+        from_track, smoothed = verdicts.from_track.copy(), verdicts.smoothed.copy()
         for i, track_id in enumerate(track_ids.tolist()):
             track = by_id.get(track_id)
             if track is None:
@@ -117,7 +118,9 @@ class Tracker:
             if verdict[i] != "unknown":
                 track.verdicts.append(verdict[i])
                 if self.smooth_window > 1:
-                    verdict[i] = _majority(track.verdicts, verdict[i])
+                    majority = _majority(track.verdicts, verdict[i])
+                    smoothed[i] = majority != verdict[i]
+                    verdict[i] = majority
             elif self.fill_unknown and track.verdicts:
                 verdict[i] = _majority(track.verdicts, track.verdicts[-1])
                 from_track[i] = True
@@ -127,7 +130,7 @@ class Tracker:
                 infinite[i] = _majority(track.verdicts_infinite, track.verdicts_infinite[-1])
         return dataclasses.replace(
             verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite),
-            track_id=np.asarray(track_ids, np.int32), from_track=from_track,
+            track_id=np.asarray(track_ids, np.int32), from_track=from_track, smoothed=smoothed,
         )
 
 
