@@ -199,7 +199,8 @@ def _confusion_line(conf: dict) -> str:
         f"{h['reflections']} detections of reflections{_person_boxes_part(h)}, "
         f"wrongly flags {_pct(h['real_flagged'], False)} of {h['real']} detections of real people"
         f"{_reflection_boxes_part(h)}; {_pct(h['unknown_share'], False)} of {h['detections']} "
-        f"detections unknown{_from_track_part(h)}; {_pct(h['pairing_rate'], False)} of reflections paired."
+        f"detections unknown{_from_track_part(h)}{_smoothed_part(h)}; {_pct(h['pairing_rate'], False)} of "
+        "reflections paired."
     )
 
 
@@ -222,6 +223,12 @@ def _from_track_part(headline: dict) -> str:
     """', X % carried along tracks' when the results say which verdicts were (verdict_from_track)."""
     share = headline.get("from_track_share", float("nan"))
     return "" if share is None or not math.isfinite(share) else f", {_pct(share, False)} carried along tracks"
+
+
+def _smoothed_part(headline: dict) -> str:
+    """', X % smoothed along tracks' when the results say which verdicts were (verdict_smoothed)."""
+    share = headline.get("smoothed_share", float("nan"))
+    return "" if share is None or not math.isfinite(share) else f", {_pct(share, False)} smoothed along tracks"
 
 
 def _json_safe(obj):
@@ -349,6 +356,9 @@ def _confusion(d: pl.DataFrame, column: str, min_score: float) -> dict:
             "flagged_paired": share(flagged.filter(pl.col("pair") >= 0).height, flagged.height),
             "from_track_share": (share(int(d["verdict_from_track"].sum()), d.height)
                                  if "verdict_from_track" in d.columns else float("nan")),
+            # the track's majority overrode this frame's: `verdict` only (verdict_infinite is per frame)
+            "smoothed_share": (share(int(d["verdict_smoothed"].sum()), d.height)
+                               if column == "verdict" and "verdict_smoothed" in d.columns else float("nan")),
         },
     }
 

@@ -158,6 +158,11 @@ def test_headline_counts_verdicts_carried_along_tracks_when_the_results_mark_the
     older = _confusion(d.drop("verdict_from_track"), "verdict", 0.5)  # results written before the column
     assert math.isnan(older["headline"]["from_track_share"])
     assert "carried" not in _confusion_line(older)
+    smoothed = d.with_columns(pl.Series("verdict_smoothed", [True, False, False, False]),
+                              pl.col("verdict").alias("verdict_infinite"))
+    assert "33.3 % smoothed along tracks" in _confusion_line(_confusion(smoothed, "verdict", 0.5))
+    assert "smoothed" not in _confusion_line(_confusion(smoothed, "verdict_infinite", 0.5))  # per frame
+    assert "smoothed" not in _confusion_line(conf)  # results written before the column
 
 
 def test_headline_counts_flagged_real_people_whose_box_is_a_reflections() -> None:
