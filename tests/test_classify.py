@@ -940,6 +940,20 @@ def test_smoothing_votes_away_a_single_flipped_frame() -> None:
         assert smoothed == [i == 4 and window > 1 for i in range(len(sequence))]  # marked where it overrode
 
 
+def test_smoothing_that_turns_a_paired_reflection_drops_its_pair() -> None:
+    # two tracks side by side: a real person and a box judged their reflection in one frame only
+    boxes = np.array([[100, 100, 200, 400], [600, 100, 700, 400]], float)
+    tracker = Tracker(smooth_window=5)
+    for i in range(4):
+        tracker.judge(tracker.update(i, boxes), dataclasses.replace(unknown_verdicts(2), verdict=("real", "real"),
+                                                                     verdict_infinite=("real", "real")))
+    flipped = dataclasses.replace(unknown_verdicts(2), verdict=("real", "reflected"), verdict_infinite=("real", "real"),
+                                  pair_index=np.array([-1, 0], np.int32))
+    out = tracker.judge(tracker.update(4, boxes), flipped)
+    assert out.verdict == ("real", "real") and out.smoothed.tolist() == [False, True]
+    assert out.pair_index.tolist() == [-1, -1]  # no longer a reflection: no pair
+
+
 def test_track_fill_carries_the_last_known_verdict_of_each_rule_and_marks_it() -> None:
     box = np.array([[100, 100, 200, 400]], float)
     sequence = [("unknown", "unknown"), ("reflected", "reflected"), ("real", "reflected"),

@@ -107,7 +107,8 @@ class Tracker:
         with smooth_window > 1 the majority of its track's last known verdicts (ties keep this
         frame's), marked in `smoothed` where it differs from this frame's; with fill_unknown, an
         `unknown` takes that majority (the last known verdict when not smoothing) and is marked in
-        `from_track`. Returns verdicts with `track_id` set."""
+        `from_track`. A pair whose reflection or real person the smoothing turned is dropped.
+        Returns verdicts with `track_id` set."""
         by_id = {t.track_id: t for t in self._tracks}
         verdict, infinite = list(verdicts.verdict), list(verdicts.verdict_infinite)
         from_track, smoothed = verdicts.from_track.copy(), verdicts.smoothed.copy()
@@ -128,8 +129,12 @@ class Tracker:
                 track.verdicts_infinite.append(infinite[i])
             elif self.fill_unknown and track.verdicts_infinite:
                 infinite[i] = _majority(track.verdicts_infinite, track.verdicts_infinite[-1])
+        pair = verdicts.pair_index.copy()
+        for i, partner in enumerate(pair.tolist()):  # a pair is a reflection and the real person it mirrors
+            if partner >= 0 and (verdict[i] != "reflected" or verdict[partner] != "real"):
+                pair[i] = -1
         return dataclasses.replace(
-            verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite),
+            verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite), pair_index=pair,
             track_id=np.asarray(track_ids, np.int32), from_track=from_track, smoothed=smoothed,
         )
 
