@@ -14,8 +14,9 @@ by `python -m pipeline synth`, with their `.layout.parquet` truth), also fits wa
 the truth labels of up to `--synth-frames` frames per recording and compares with the truth planes.
 With `--stage MCAP ...`, also times the planes stage itself (walls, floor, ceiling, then the clutter
 surfaces) on every 4th frame of those recordings, segmented by the shipped layout net (reuse off: every
-frame fitted anew), with and without the clutter surfaces' growth (PlanesConfig.clutter_grow_m),
-alternating in blocks so that the host's swings hit both alike.
+frame fitted anew): as shipped, with the clutter surfaces growing beside holes only
+(PlanesConfig.clutter_grow_behind_m = 0) and without growth (clutter_grow_m = 0), alternating in
+blocks so that the host's swings hit all three alike.
 """
 
 from __future__ import annotations

@@ -37,16 +37,14 @@ def main() -> int:
     cfg = build_config(args)
     assert cfg.classify is not None
     pairs = sys.argv[3:]
-    layout_pairs = [p.removeprefix("layout.") for p in pairs if p.startswith("layout.")]
-    planes_pairs = [p.removeprefix("planes.") for p in pairs if p.startswith("planes.")]
-    classify_pairs = [p for p in pairs if not p.startswith(("layout.", "planes."))]
+    stages = ("layout", "planes")  # FIELD=VALUE without a prefix: a ClassifyConfig field
+    classify_pairs = [p for p in pairs if not p.startswith(tuple(f"{stage}." for stage in stages))]
     cfg = dataclasses.replace(cfg, classify=with_overrides(cfg.classify, classify_pairs))
-    if layout_pairs:
-        assert cfg.layout is not None
-        cfg = dataclasses.replace(cfg, layout=with_overrides(cfg.layout, layout_pairs))
-    if planes_pairs:
-        assert cfg.planes is not None
-        cfg = dataclasses.replace(cfg, planes=with_overrides(cfg.planes, planes_pairs))
+    for stage in stages:
+        stage_pairs = [p.removeprefix(f"{stage}.") for p in pairs if p.startswith(f"{stage}.")]
+        if stage_pairs:
+            assert getattr(cfg, stage) is not None
+            cfg = dataclasses.replace(cfg, **{stage: with_overrides(getattr(cfg, stage), stage_pairs)})
     out.mkdir(parents=True, exist_ok=True)
     summary = run_local(plan_units(expand_inputs([synth]), args.window_s, cfg.decode), out, cfg, progress=False)
     print(summary.text())

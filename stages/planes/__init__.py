@@ -317,16 +317,14 @@ def _grown(planes: list[Plane], fitted: list[Plane], points_m: npt.NDArray[np.fl
         x, y, w, h = cv2.boundingRect(plane.mask.view(np.uint8))
         g = int(np.ceil(cfg.clutter_grow_m * fx_px / max(float(plane.center_m[2]), 0.1)))
         window = (slice(max(0, y - g), min(height, y + h + g)), slice(max(0, x - g), min(width, x + w + g)))
-        normal, offset = np.asarray(plane.normal, np.float32), np.float32(plane.offset_m)
+        signed = points_m[window] @ np.asarray(plane.normal, np.float32) + np.float32(plane.offset_m)  # h x w
         beside_w = beside[window]
-        if cfg.clutter_grow_behind_m > 0:  # or beside what lies behind the plane: a mirror's image
-            signed = points_m[window] @ normal + offset  # h x w; the camera's side positive
+        if cfg.clutter_grow_behind_m > 0:  # or beside what lies behind the plane (the camera's side +): a mirror's image
             behind = ((signed < -cfg.clutter_grow_behind_m) & (z[window] > 0)).view(np.uint8)
             beside_w = beside_w | cv2.dilate(cv2.morphologyEx(behind, cv2.MORPH_OPEN, speck), near).view(bool)
         rows, columns = np.nonzero(open_px[window] & beside_w)
-        points = points_m[window][rows, columns]  # Nx3
-        distance = np.abs(points @ normal + offset)
-        z_m = points[:, 2]
+        distance = np.abs(signed[rows, columns])
+        z_m = z[window][rows, columns]
         on_plane = distance <= cfg.clutter_grow_distance_factor * (cfg.fit_rms_at_1m_m * z_m * z_m + cfg.fit_rms_floor_m)
         if not on_plane.any():
             grown.append(plane)
