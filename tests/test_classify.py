@@ -389,7 +389,7 @@ def frame_walk(depth: np.ndarray, jump_steps: float, plug: bool) -> int:
     rays = np.zeros((*depth.shape, 3), np.float32)
     rays[..., 2] = 1.0
     front = np.array([0.0, 0.0, -1.0, 2.97, 0.0])  # in front of the person: nearer than 2.97 m
-    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug, False)[0]
+    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug, False, False)[0]
 
 
 def test_a_frame_bar_a_few_cm_in_front_of_the_reflection_beside_it_closes_the_region() -> None:
@@ -495,6 +495,25 @@ def test_a_near_mirror_cut_off_by_the_bottom_of_the_picture_is_closed_by_the_bor
     beyond = pitched_mirror_scene(20.0, **near, center_x_m=1.0)
     assert verdicts_of(beyond).verdict == ("real",)
     assert verdicts_of(beyond, dataclasses.replace(CFG, framed_min_seen_fraction=0.0)).verdict == ("reflected",)
+
+
+def test_a_tall_near_mirror_cut_off_above_and_below_is_closed_by_its_side_bars() -> None:
+    # the glass 1.3 m ahead reaches 0.6 m above the camera and 5 cm above the floor: beyond the top
+    # and the bottom of the picture, so only the side bars are in view (seed 4646's h07)
+    tall = dict(mirror_z_m=1.3, glass_y_m=(-0.6, 1.75), person_z_m=1.9)
+    scene = pitched_mirror_scene(20.0, **tall)
+    middle = scene.depth_mm[:, scene.depth_mm.shape[1] // 2]
+    assert middle[0] > 4000 and 0 < middle[-1] < 2100  # through the glass: the wall, the floor
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_picture_opposite=False)).verdict == ("real",)
+    # the same person in the open room: their floor runs on to the sides of the picture too
+    assert verdicts_of(pitched_mirror_scene(20.0, **tall, with_frame=False)).verdict == ("real",)
+    # a second, larger box of the image, listed first: it looks past the image's body (onto the
+    # reflected floor) and is judged after it, closed by the borders as the image is
+    larger = scene.boxes[0] + np.array([-60.0, -40.0, 60.0, 40.0], np.float32)
+    both = verdicts_of(dataclasses.replace(scene, boxes=np.stack([larger, scene.boxes[0]])))
+    assert both.verdict == ("reflected", "reflected") and both.point_m[0, 2] > both.point_m[1, 2] + 0.2
 
 
 def test_a_mirror_cut_off_by_the_top_of_the_picture_is_closed_by_the_border() -> None:

@@ -86,7 +86,7 @@ def warm_up() -> None:
         depth.setflags(write=writeable)
         connects_in_front(depth, rays, np.array([0.0, 0.0, -1.0]), 3.0, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, 0.1, 0.1, 16)
         framing(depth, 4, 4, 1, 2.0, 0.3, 0.01, 0.01, rays, np.array([0.0, 0.0, -1.0, 2.0, 0.2]), 16, 0b1100, True,
-                1.0, True, False)
+                1.0, True, False, False)
         box_reference_point(depth, excluded, normals, offsets, np.zeros((1, 4, 3)), 0.0, pixel_constants, 0.0, 0.0, 0.0,
                             0, 8, 0, 8, 1, 0.0, 0.0, 8.0, 8.0, 0.3, 15.0, 0.05, 0.6, 0.2, 8, 0.1, False,
                             1.0, 1.0, 0.0, 0.0, 1.0, 0.0)

@@ -164,11 +164,22 @@ class ClassifyConfig:
     any two adjacent borders). Seed 3535: 70.2 -> 89.7 %; the other tuning sets unchanged but 505,
     one real person flagged more (a person half hidden behind another at the picture's bottom right:
     the body in front frames them; docs/classify_e2e.md, session 12)."""
+    framed_picture_opposite: bool = True
+    """Framed check, with framed_picture_bottom: the top and the bottom of the picture may close the
+    region together (a tall free-standing mirror near the camera, cut off above and below: its side
+    bars close the rest), for a box the depth camera sees enough of (framed_min_seen_fraction). A
+    real person's floor runs on to a side of the picture too. Seed 4646 (held out until session 15,
+    a tuning set since): reflections flagged 85.4 -> 96.7 %, real people unchanged; the twelve other
+    tuning sets unchanged in every figure but 505 (see framed_min_seen_fraction)."""
     framed_min_seen_fraction: float = 0.5
-    """Framed check, framed_picture_corner: only for a box the depth camera sees at least this much
-    of (its depth window over its whole area in depth pixels, session 12). A person at the side of
-    the color image, beyond the depth camera's narrower view, shows the depth only a strip, whose
-    region is the room at the picture's corner (seeds 101 and 3535: 2 and 1 real people flagged)."""
+    """Framed check, framed_picture_corner and framed_picture_opposite: two borders close a region
+    only for a box the depth camera sees at least this much of (its depth window over its whole
+    area in depth pixels, session 12). A person at the side of the color image, beyond the depth
+    camera's narrower view, shows the depth only a strip, whose region is the room at the picture's
+    corner (seeds 101 and 3535: 2 and 1 real people flagged). Nor for a box whose reference point
+    looked past a real person's (claim_overlaps): that body closes a side like a frame's bar (session
+    15: a person half hidden behind another at 505's bottom right corner, and a detector's second
+    box of a real person in held-out 1212, each one real person flagged without this)."""
     framed_through_no_depth: bool = True
     """Framed check: pixels without depth belong to the region behind the person (a reflected room
     beyond the sensor's 4.5 m returns nothing, yet lies behind the mirror); the frame is what is

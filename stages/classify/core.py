@@ -800,7 +800,7 @@ def framed_margin_m(
     cfg: ClassifyConfig,
     min_pixels: int = 1,
     up: npt.NDArray[np.float64] | None = None,
-    corner: bool = True,
+    seen: bool = True,
 ) -> float | None:
     """cfg.framed_check for one reference point: how far the frame stands in front of the person
     (its mean depth less that of the person's plane at its pixels; negative) when the region behind
@@ -809,8 +809,9 @@ def framed_margin_m(
     (cfg.framed_upright_plane, given the room's `up`): upright through the point, facing the camera,
     so a frame's bottom bar, deeper than its top on a tilted camera, is judged where it stands; else
     the plane of constant depth. A region under `min_pixels` (the person's own minimal support: a
-    speck of a body cut out by nearer furniture) is no mirror. `corner`: cfg.framed_picture_corner
-    holds for this box."""
+    speck of a body cut out by nearer furniture) is no mirror. `seen`: the depth camera sees enough
+    of the person's box (cfg.framed_min_seen_fraction) for two borders of the picture to close the
+    region (cfg.framed_picture_corner, cfg.framed_picture_opposite)."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
@@ -830,7 +831,8 @@ def framed_margin_m(
         depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, registration.rays, front, max_pixels, open_borders,
         cfg.framed_through_no_depth, cfg.framed_jump_steps, cfg.framed_plug_no_depth,
-        cfg.framed_picture_border and cfg.framed_picture_corner and corner,
+        cfg.framed_picture_border and cfg.framed_picture_corner and seen,
+        cfg.framed_picture_border and cfg.framed_picture_bottom and cfg.framed_picture_opposite and seen,
     )
     if status != 1 or pixels < min_pixels:
         return None
@@ -1084,6 +1086,7 @@ def classify_frame(
             points[i], support[i] = _kernel_point(depth_mm, box, excluded, walls, registration, cfg)
             continue
         points[i], support[i] = _numpy_point(depth_mm, box, excluded, walls, registration, cfg)
+    looked_past = np.full(count, -1, np.intp)  # (N,) the box whose person the reference point looked past
     if cfg.claim_overlaps and count > 1:
         for other, owner in overlapping_claims(boxes, points, depth_mm, registration, cfg).items():
             claimed = (boxes[owner], float(points[owner, 2]))
@@ -1092,7 +1095,7 @@ def classify_frame(
             else:
                 point, n = _numpy_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
             if np.isfinite(point).all():
-                points[other], support[other] = point, n
+                points[other], support[other], looked_past[other] = point, n, owner
     known = np.isfinite(points).all(axis=1)  # N
     # a box that is mostly a wall returning no depth (a mirror) and has little depth of its own
     # (none, or an occluder in front) is judged by the layout: on the wall
@@ -1138,12 +1141,15 @@ def classify_frame(
                 verdict[i] = "real"
     if cfg.framed_check and cfg.rule == "extent":
         up = up_direction(planes)
-        for i in np.nonzero(known)[0]:
+        # boxes that looked past another's person last: whether that one is an image is known then
+        for i in sorted(np.nonzero(known)[0], key=lambda i: looked_past[i] >= 0):
             if verdict[i] == "real":
                 area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
-                # a corner of the picture may close the region only for a box the depth camera sees
-                seen = cfg.framed_picture_corner and (
+                # two borders of the picture may close the region only for a box the depth camera
+                # sees, whose depth is its own or was left it by an image (a second box of it): the
+                # body of a real person in front would close a side like a frame's bar
+                seen = (looked_past[i] < 0 or verdict[looked_past[i]] == "reflected") and (
                     area >= cfg.framed_min_seen_fraction * box_depth_area(boxes[i], registration))
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen)
                 if frame_margin_m is not None:

@@ -198,14 +198,15 @@ def _touching_nearer(depth_mm, rays, front, r, c):  # -> int
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _borders_allowed(mask, corner):  # -> bool
+def _borders_allowed(mask, corner, opposite):  # -> bool
     """Whether a region may reach this 4-bit mask of image borders (top, bottom, left, right) and
     still be closed: one border, or with `corner` the bottom and one side (a mirror cut off at a
     bottom corner of the picture; its top bar must still close the region: a real person's wall
-    runs on to the top or a side of the picture)."""
+    runs on to the top or a side of the picture), or with `opposite` the top and the bottom (its
+    side bars close it: a real person's floor runs on to a side of the picture as well)."""
     if mask & (mask - 1) == 0:
         return True
-    return corner and (mask == 0b0110 or mask == 0b1010)
+    return (corner and (mask == 0b0110 or mask == 0b1010)) or (opposite and mask == 0b0011)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -225,7 +226,7 @@ def _solid(depth_mm, rays, front, r, c):  # -> bool
 @njit(cache=True, nogil=True)
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
-    rays, front, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth, corner,
+    rays, front, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth, corner, opposite,
 ):  # -> (status, pixels, nearer, border, sides, frame_ahead_m, edges): status 1 bounded, 0 not (too big), -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
@@ -233,7 +234,8 @@ def framing(
     nearer by more than the step, nor onto one without depth. A real person's background is the room,
     which leads everywhere: the walk exceeds max_pixels, or reaches two borders of the image (status
     0 at once; with `corner`, the bottom and one side of `open_sides` may be reached, a mirror cut off
-    at a bottom corner of the picture). A mirror image is closed in by the mirror's nearer edge
+    at a bottom corner of the picture; with `opposite`, the top and the bottom, a tall mirror near the
+    camera). A mirror image is closed in by the mirror's nearer edge
     (frame, wall, wardrobe door) on every side. A reading is in front of the person when it is nearer than _front_z: the upright
     plane through the person's point facing the camera (`front`; `rays`, the depth rays (H, W, 3),
     z = 1), less a margin. Returns the number of frame pixels: blocked neighbours in front of the
@@ -294,7 +296,7 @@ def framing(
             c += dc
         if not blocked:
             side = 1 if r < 0 else 2 if r >= h else 4 if c < 0 else 8
-            if side & open_sides == 0 or not _borders_allowed(open_mask | side, corner):
+            if side & open_sides == 0 or not _borders_allowed(open_mask | side, corner, opposite):
                 return 0, 0, 0, 0, 0, np.nan, 0
             open_mask |= side
     visited = np.zeros((h, w), np.bool_)
@@ -318,7 +320,7 @@ def framing(
             if rr < 0 or rr >= h or cc < 0 or cc >= w:
                 border += 1
                 edges |= 1 if rr < 0 else 2 if rr >= h else 4 if cc < 0 else 8
-                if not _borders_allowed(edges, corner) or (edges & (edges - 1) != 0 and edges & ~open_sides):
+                if not _borders_allowed(edges, corner, opposite) or (edges & (edges - 1) != 0 and edges & ~open_sides):
                     return 0, tail, nearer, border, 0, np.nan, edges  # two borders: the open room
                 continue
             if visited[rr, cc]:
