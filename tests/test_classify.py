@@ -516,6 +516,46 @@ def test_a_tall_near_mirror_cut_off_above_and_below_is_closed_by_its_side_bars()
     assert both.verdict == ("reflected", "reflected") and both.point_m[0, 2] > both.point_m[1, 2] + 0.2
 
 
+def beyond_range_mirror_scene(with_floor: bool) -> Scene:
+    """A free-standing mirror 2.5 m ahead (a 0.6 x 1.2 m glass in a 5 cm frame) whose image, a
+    person at 5.5 m before a wall at 6 m, lies beyond the sensor's 4.5 m: no depth. With the floor,
+    the glass shows its far edge at 4.3-4.5 m. The box: the image's, reaching over the left bar."""
+    room = [wall_z(6.0, (-4.0, 4.0), (-1.5, 1.2))] + ([floor_y(1.2, (-4.0, 4.0), (0.5, 6.0))] if with_floor else [])
+    (x, e, y0, y1) = (0.3, 0.05, -0.3, 0.9)
+    frame = [wall_z(2.5, (-x - e, x + e), (y0 - e, y0), "other"), wall_z(2.5, (-x - e, x + e), (y1, y1 + e), "other"),
+             wall_z(2.5, (-x - e, -x), (y0, y1), "other"), wall_z(2.5, (x, x + e), (y0, y1), "other")]
+    scene = build_scene(room + frame, [[0], [1]] if with_floor else [[0]], [(0.0, 0.35, 5.5)])
+    depth_mm = np.where(scene.depth_mm > 4500, 0, scene.depth_mm).astype(np.uint16)
+    corners = np.array([[x_m, y_m, 2.5] for x_m in (-x - e, 0.15) for y_m in (-0.15, 0.75)])
+    box = color_box(corners, scene.color_intrinsics, scene.color_from_depth)[None]
+    return dataclasses.replace(scene, depth_mm=depth_mm, boxes=box)
+
+
+def test_a_free_standing_mirror_showing_a_room_beyond_the_range_is_closed_by_its_frame() -> None:
+    # the box's only depth is the left bar (its reference point); the glass returns nothing
+    scene = beyond_range_mirror_scene(with_floor=True)
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_beyond_range=False)).verdict == ("real",)
+    v = verdicts_of(scene)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert np.isnan(v.margin_m[0]) and np.isnan(v.point_m[0]).all()
+    # a glass that returns nothing at all is left alone: a body too near the camera looks the same
+    assert verdicts_of(beyond_range_mirror_scene(with_floor=False)).verdict == ("real",)
+
+
+def test_a_head_too_near_to_return_depth_is_not_a_mirror_beyond_the_range() -> None:
+    # a head 0.45 m from the camera (under the sensor's 0.5 m) before a chair and the room: its
+    # blob without depth is closed in by nearer surfaces at once, none of it at the far limit
+    head_m, quads = (0.0, 0.05, 0.45), [wall_z(3.0, (-4.0, 4.0), (-1.5, 1.2)), floor_y(1.2, (-4.0, 4.0), (0.5, 3.0))]
+    quads += [*cuboid((0.3, 0.6, 2.2), (0.5, 1.2, 0.5)), *cuboid(head_m, (0.2, 0.25, 0.2))]
+    scene = build_scene(quads, [[0], [1]], [])
+    box = color_box(cuboid_corners(head_m, (0.26, 0.3, 0.2)), scene.color_intrinsics, scene.color_from_depth)
+    scene = dataclasses.replace(scene, depth_mm=np.where(scene.depth_mm < 500, 0, scene.depth_mm).astype(np.uint16),
+                                boxes=box[None])
+    v = verdicts_of(scene)
+    assert v.verdict == ("real",) and v.point_m[0, 2] > 1.5  # the chair
+    assert verdicts_of(scene, dataclasses.replace(CFG, framed_beyond_range_far_fraction=0.0)).verdict == ("reflected",)
+
+
 def test_a_mirror_cut_off_by_the_top_of_the_picture_is_closed_by_the_border() -> None:
     scene = framed_mirror_scene(with_frame=True, hole_y_m=0.6, center_m=(0.0, -1.0))
     assert verdicts_of(scene).verdict == ("reflected",)

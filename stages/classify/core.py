@@ -816,10 +816,6 @@ def framed_margin_m(
     if seed is None:
         return None
     z = float(point_m[2])
-    max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
-    open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
-    if cfg.framed_picture_border and cfg.framed_picture_bottom:
-        open_borders |= 0b0010
     front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
     if cfg.framed_upright_plane and up is not None:
         toward = -point_m + float(point_m @ up) * up  # horizontal, from the point toward the camera
@@ -827,14 +823,50 @@ def framed_margin_m(
         if length > 1e-6:
             normal = toward / length
             front[:4] = (*normal, -float(normal @ point_m))
-    status, pixels, nearer, border, sides, frame_ahead_m, edges = framing(
-        depth_mm, seed[0], seed[1], 4, z, cfg.mode_half_width_m, cfg.opening_step_fraction,
+    return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels)
+
+
+def framed_beyond_range(
+    depth_mm: npt.NDArray[np.uint16],
+    window: tuple[int, int, int, int],
+    registration: Registration,
+    cfg: ClassifyConfig,
+    seen: bool = True,
+) -> bool:
+    """cfg.framed_beyond_range for a box's depth window that mostly returns no depth: whether the
+    region without depth there (from the pixel without depth nearest the window's centre) is closed
+    in as cfg.framed_check asks, the person put at cfg.sensor_range_m (their image lies beyond
+    it) and the region holding at least cfg.min_support_fraction of the window."""
+    r0, r1, c0, c1 = window
+    z = cfg.sensor_range_m
+    front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
+    min_pixels = max(1, int(cfg.min_support_fraction * window_area(window)))
+    return _framed(depth_mm, ((r0 + r1) // 2, (c0 + c1) // 2), max(r1 - r0, c1 - c0) // 2, 0.0, front,
+                   registration, cfg, seen, min_pixels, cfg.framed_beyond_range_far_fraction) is not None
+
+
+def _framed(
+    depth_mm: npt.NDArray[np.uint16], seed: tuple[int, int], seed_radius: int, z_m: float,
+    front: npt.NDArray[np.float64], registration: Registration, cfg: ClassifyConfig, seen: bool,
+    min_pixels: int, min_with_depth_fraction: float = 0.0,
+) -> float | None:
+    """The framing walk from `seed` (kernels.framing; z_m 0: from a pixel without depth, which then
+    count towards min_pixels) and the closure of its region: how far the frame stands in front of
+    the person's plane `front`, or None when the region is open, under min_pixels, or returns depth
+    in under min_with_depth_fraction of its pixels."""
+    max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
+    open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
+    if cfg.framed_picture_border and cfg.framed_picture_bottom:
+        open_borders |= 0b0010
+    status, pixels, nearer, border, sides, frame_ahead_m, edges, no_depth = framing(
+        depth_mm, seed[0], seed[1], seed_radius, z_m, cfg.mode_half_width_m, cfg.opening_step_fraction,
         cfg.opening_step_floor_m, registration.rays, front, max_pixels, open_borders,
         cfg.framed_through_no_depth, cfg.framed_jump_steps, cfg.framed_plug_no_depth,
         cfg.framed_picture_border and cfg.framed_picture_corner and seen,
         cfg.framed_picture_border and cfg.framed_picture_bottom and cfg.framed_picture_opposite and seen,
     )
-    if status != 1 or pixels < min_pixels:
+    walked = pixels + (no_depth if z_m <= 0 else 0)
+    if status != 1 or walked < min_pixels or pixels < min_with_depth_fraction * walked:
         return None
     closed = sides == 0b1111 and border * 10 <= nearer
     if not closed and edges and edges & ~open_borders == 0:
@@ -1144,7 +1176,8 @@ def classify_frame(
         # boxes that looked past another's person last: whether that one is an image is known then
         for i in sorted(np.nonzero(known)[0], key=lambda i: looked_past[i] >= 0):
             if verdict[i] == "real":
-                area = window_area(registration.depth_box(boxes[i], float(points[i, 2])))
+                window = registration.depth_box(boxes[i], float(points[i, 2]))
+                area = window_area(window)
                 min_pixels = max(1, int(cfg.min_support_fraction * area))
                 # two borders of the picture may close the region only for a box the depth camera
                 # sees, whose depth is its own or was left it by an image (a second box of it): the
@@ -1154,6 +1187,13 @@ def classify_frame(
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
+                elif (cfg.framed_beyond_range and support[i] < min_pixels and window is not None
+                      and points[i, 2] >= cfg.framed_beyond_range_min_m
+                      and _mostly_without_depth(depth_mm, window, cfg)
+                      and framed_beyond_range(depth_mm, window, registration, cfg, seen)):
+                    # the point is a frame's bar in the box; the image beyond the range returns nothing
+                    verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", np.nan, -1, -1
+                    points[i], known[i] = np.nan, False
     if cfg.clutter_check and cfg.rule == "extent":
         if surfaces is None or dropped:
             surfaces = clutter_surfaces(planes, cfg, dropped)

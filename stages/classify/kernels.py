@@ -227,7 +227,7 @@ def _solid(depth_mm, rays, front, r, c):  # -> bool
 def framing(
     depth_mm, seed_r, seed_c, seed_radius, seed_z_m, seed_tolerance_m, step_fraction, step_floor_m,
     rays, front, max_pixels, open_sides, through_no_depth, jump_steps, plug_no_depth, corner, opposite,
-):  # -> (status, pixels, nearer, border, sides, frame_ahead_m, edges): status 1 bounded, 0 not (too big), -1 no seed
+):  # -> (status, pixels, nearer, border, sides, frame_ahead_m, edges, no_depth): status 1 bounded, 0 not, -1 no seed
     """The region seen "behind" a person: from a depth pixel near (seed_r, seed_c) within
     seed_tolerance_m of seed_z_m, walk 4-neighbours that continue the surface (depth step at most
     step_fraction * z + step_floor_m) or lie farther (the background behind it), never onto a pixel
@@ -249,7 +249,9 @@ def framing(
     leave through one border of the `open_sides` mask that the region then reaches.
     With `through_no_depth`, pixels without depth belong to the region too (a reflected room beyond
     the sensor's range: no return, but behind the mirror), as if infinitely far: from one, any
-    neighbour in front of the person is the frame, any other joins; `pixels` counts those with depth.
+    neighbour in front of the person is the frame, any other joins; `pixels` counts those with depth,
+    `no_depth` those without. A seed_z_m of 0 seeds the walk at the nearest pixel without depth (the
+    person's image beyond the sensor's range).
     With `plug_no_depth`, a pixel without depth that touches one in front of the person is not
     walked onto (a dropout in a thin bar, the no-return edge of a person in front), and what it
     touches counts as frame as if met directly."""
@@ -258,12 +260,12 @@ def framing(
     for r in range(max(seed_r - seed_radius, 0), min(seed_r + seed_radius + 1, h)):
         for c in range(max(seed_c - seed_radius, 0), min(seed_c + seed_radius + 1, w)):
             z = depth_mm[r, c] * 1e-3
-            if z > 0 and abs(z - seed_z_m) <= seed_tolerance_m:
+            if (z == 0) if seed_z_m <= 0 else (z > 0 and abs(z - seed_z_m) <= seed_tolerance_m):
                 d = (r - seed_r) * (r - seed_r) + (c - seed_c) * (c - seed_c)
                 if d < best_d:
                     best_r, best_c, best_d = r, c, d
     if best_r < 0:
-        return -1, 0, 0, 0, 0, np.nan, 0
+        return -1, 0, 0, 0, 0, np.nan, 0, 0
     # A region closed in by the frame keeps every straight path from the seed to the image border
     # crossing a frame pixel: one path up, down, left, right or along a diagonal without one rules
     # the frame out (the common case, a real person, costs eight rays instead of a walk over the
@@ -276,8 +278,8 @@ def framing(
         while 0 <= r < h and 0 <= c < w:
             zp = depth_mm[r, c] * 1e-3
             if zp > 0:
-                if zp < _front_z(rays, front, r, c) and zp < last - jump_steps * (
-                        step_fraction * last + step_floor_m):
+                if zp < _front_z(rays, front, r, c) and (last <= 0 or zp < last - jump_steps * (
+                        step_fraction * last + step_floor_m)):
                     # a jump to a nearer surface (the next pixel on the path nearer too: not noise)
                     rn, cn = r + dr, c + dc
                     zn = depth_mm[rn, cn] * 1e-3 if 0 <= rn < h and 0 <= cn < w else 0.0
@@ -288,8 +290,8 @@ def framing(
                     last = zp
             elif plug_no_depth and through_no_depth:
                 touched = _touching_nearer(depth_mm, rays, front, r, c)
-                if touched >= 0 and depth_mm[touched // w, touched % w] * 1e-3 < last - jump_steps * (
-                        step_fraction * last + step_floor_m):
+                if touched >= 0 and (last <= 0 or depth_mm[touched // w, touched % w] * 1e-3 < last - jump_steps * (
+                        step_fraction * last + step_floor_m)):
                     blocked = True  # a dropout in the frame: the walk stops there too
                     break
             r += dr
@@ -297,7 +299,7 @@ def framing(
         if not blocked:
             side = 1 if r < 0 else 2 if r >= h else 4 if c < 0 else 8
             if side & open_sides == 0 or not _borders_allowed(open_mask | side, corner, opposite):
-                return 0, 0, 0, 0, 0, np.nan, 0
+                return 0, 0, 0, 0, 0, np.nan, 0, 0
             open_mask |= side
     visited = np.zeros((h, w), np.bool_)
     queue = np.empty(max_pixels, np.int64)
@@ -321,7 +323,7 @@ def framing(
                 border += 1
                 edges |= 1 if rr < 0 else 2 if rr >= h else 4 if cc < 0 else 8
                 if not _borders_allowed(edges, corner, opposite) or (edges & (edges - 1) != 0 and edges & ~open_sides):
-                    return 0, tail, nearer, border, 0, np.nan, edges  # two borders: the open room
+                    return 0, tail, nearer, border, 0, np.nan, edges, no_depth  # two borders: the open room
                 continue
             if visited[rr, cc]:
                 continue
@@ -354,11 +356,11 @@ def framing(
                 continue
             visited[rr, cc] = True
             if tail >= max_pixels:
-                return 0, tail, nearer, border, 0, np.nan, edges
+                return 0, tail, nearer, border, 0, np.nan, edges, no_depth
             queue[tail] = rr * w + cc
             tail += 1
     if open_mask & ~edges:
-        return 0, tail, nearer, border, 0, np.nan, edges
+        return 0, tail, nearer, border, 0, np.nan, edges, no_depth
     band_r = max(2, (r_max - r_min) // 8)
     band_c = max(2, (c_max - c_min) // 8)
     sides = 0
@@ -371,7 +373,7 @@ def framing(
             sides |= 4
         if near_c[i] >= c_max - band_c:
             sides |= 8
-    return 1, tail - no_depth, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges
+    return 1, tail - no_depth, nearer, border, sides, near_sum / nearer if nearer else np.nan, edges, no_depth
 
 
 @njit(cache=True, nogil=True, inline="always")
