@@ -189,9 +189,8 @@ class ClassifyConfig:
     out until session 15, a tuning set since; two households' free-standing mirrors whose images
     lie beyond 4.5 m): reflections flagged 86.8 -> 99.5 %, precision 0.930 -> 0.969, real people
     unchanged; 3434 95.3 -> 97.2 % (precision 0.960 -> 0.967), the twelve other tuning sets
-    unchanged in every figure. Synthetic depth stops
-    at 4.5 m; a real Kinect v2 returns farther (noisier), and there the framed check proper
-    applies."""
+    unchanged in every figure. Synthetic depth stops at 4.5 m; a real Kinect v2 returns farther
+    (noisier), and there the framed check proper applies."""
     framed_beyond_range_far_fraction: float = 0.1
     """framed_beyond_range: at least this fraction of the region returns depth (at the sensor's far
     limit: the nearer parts of the room the mirror shows). A body too near the camera to return any

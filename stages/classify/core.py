@@ -836,7 +836,8 @@ def framed_beyond_range(
     """cfg.framed_beyond_range for a box's depth window that mostly returns no depth: whether the
     region without depth there (from the pixel without depth nearest the window's centre) is closed
     in as cfg.framed_check asks, the person put at cfg.sensor_range_m (their image lies beyond
-    it) and the region holding at least cfg.min_support_fraction of the window."""
+    it), the region holding at least cfg.min_support_fraction of the window and returning depth in
+    cfg.framed_beyond_range_far_fraction of its pixels."""
     r0, r1, c0, c1 = window
     z = cfg.sensor_range_m
     front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
