@@ -602,6 +602,24 @@ def test_a_reflection_seen_past_the_real_person_in_front_looks_past_them(kernel:
     assert thin.verdict == ("real", "reflected")
 
 
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_real_persons_loose_box_that_holds_their_whole_body_takes_it_from_a_reflection_box(kernel: bool) -> None:
+    # the real person 1.5 m before a mirror in the wall at 3 m hides most of their reflection; the
+    # detector's box of the real person is loose (40 px each side), so the body is a smaller share
+    # of its pixels than of the reflection's box, which keeps it as its point and is judged real
+    # with it. Both real, the real person's box holding the whole body: the reflection's box looks
+    # past it, and the frame is judged again.
+    scene, real, reflection = mirror_room(real_person=(-0.25, 0.2, 1.5), wall_z_m=3.0)
+    boxes = scene.boxes.copy()
+    boxes[real] += np.array([-40.0, -40.0, 40.0, 40.0], np.float32)
+    scene = dataclasses.replace(scene, boxes=boxes)
+    v = verdicts_of(scene, kernel=kernel)
+    assert v.verdict[real] == "real" and v.verdict[reflection] == "reflected"
+    assert v.point_m[reflection][2] == pytest.approx(4.35, abs=0.01)
+    kept = verdicts_of(scene, dataclasses.replace(CFG, claim_handover=False), kernel=kernel)
+    assert kept.verdict[reflection] == "real" and kept.point_m[reflection][2] == pytest.approx(1.35, abs=0.01)
+
+
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:
     # arm 1: x -3..1, z 0..6 (the camera's); arm 2 opens to the right at its far end: x 1..5,
     # z 3..6. Arm 1's right wall x = 1 (z 0..3) is seen; a person in arm 2 at x 1.4, z 5.5 is

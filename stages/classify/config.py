@@ -40,6 +40,12 @@ class ClassifyConfig:
     clutter check's second look (without the surface's pixels) looks past an overlapping box's
     person too: a real person in front of a wardrobe door hiding part of its mirror is not what the
     mirror shows (seed 5757's h07, session 12)."""
+    claim_handover: bool = True
+    """claim_overlaps, a second look: where both boxes were judged real and the box that looked
+    past the other holds more of the surface (claim_handover_margin), the surface is its person
+    and the other box looks past it instead, and the frame is judged again."""
+    claim_handover_margin: float = 0.3
+    """claim_handover: by this fraction of the surface's pixels in either box."""
     min_points: int = 30
     """Fewer valid depth points than this in the box (or in its near mode) -> `unknown`."""
     bin_m: float = 0.05

@@ -1119,16 +1119,72 @@ def classify_frame(
             points[i], support[i] = _kernel_point(depth_mm, box, excluded, walls, registration, cfg)
             continue
         points[i], support[i] = _numpy_point(depth_mm, box, excluded, walls, registration, cfg)
+    own_points, own_support = points.copy(), support.copy()
     looked_past = np.full(count, -1, np.intp)  # (N,) the box whose person the reference point looked past
-    if cfg.claim_overlaps and count > 1:
-        for other, owner in overlapping_claims(boxes, points, depth_mm, registration, cfg).items():
-            claimed = (boxes[owner], float(points[owner, 2]))
-            if kernel:
-                point, n = _kernel_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
-            else:
-                point, n = _numpy_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
-            if np.isfinite(point).all():
-                points[other], support[other], looked_past[other] = point, n, owner
+    claims = overlapping_claims(boxes, points, depth_mm, registration, cfg) if cfg.claim_overlaps and count > 1 else {}
+
+    def look_past(other: int, owner: int) -> None:
+        claimed = (boxes[owner], float(points[owner, 2]))  # as it stands: it may have looked past a third
+        if kernel:
+            point, n = _kernel_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
+        else:
+            point, n = _numpy_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
+        if np.isfinite(point).all():
+            points[other], support[other], looked_past[other] = point, n, owner
+
+    for other, owner in claims.items():
+        look_past(other, owner)
+    judged = _judged(depth_mm, boxes, planes, registration, cfg, walls, kernel, layout, surfaces,
+                     image_candidates, dropped, excluded, points.copy(), support, looked_past)
+    handed = _handovers(claims, judged.verdict, own_points, boxes, depth_mm, registration, cfg)
+    if not handed:
+        return judged
+    for holder, box in handed:  # the holder's person is its own again; the other box looks past it
+        points[holder], support[holder], looked_past[holder] = own_points[holder], own_support[holder], -1
+        points[box], support[box], looked_past[box] = own_points[box], own_support[box], -1
+        look_past(box, holder)
+    return _judged(depth_mm, boxes, planes, registration, cfg, walls, kernel, layout, surfaces,
+                   image_candidates, dropped, excluded, points, support, looked_past)
+
+
+def _handovers(
+    claims: dict[int, int], verdict: tuple[Verdict, ...], points: npt.NDArray[np.float64],
+    boxes: npt.NDArray[np.float64], depth_mm: npt.NDArray[np.uint16], registration: Registration,
+    cfg: ClassifyConfig,
+) -> list[tuple[int, int]]:
+    """cfg.claim_handover: the (holder, box) pairs of overlapping_claims' (other, owner) where both
+    were judged `real` and the other box holds more of the surface by cfg.claim_handover_margin of
+    its pixels in either box: a loose box of a real person holding their whole body, and a
+    reflection's box over part of it that kept the body as its point. The surface goes to the
+    holder; the other box looks past it. (Two boxes of one image: the holder is judged `reflected`
+    and nothing changes.)"""
+    if not cfg.claim_handover:
+        return []
+    handed = []
+    for other, owner in claims.items():
+        if verdict[other] != "real" or verdict[owner] != "real":
+            continue
+        z_m = float(points[owner, 2])
+        on = []
+        for i in (other, owner):
+            box_points, flat = registration.box_points(depth_mm, boxes[i])
+            on.append(flat[np.abs(box_points[:, 2] - z_m) <= cfg.mode_half_width_m])
+        both = np.union1d(on[0], on[1]).size
+        if both and on[0].size - on[1].size >= cfg.claim_handover_margin * both:
+            handed.append((other, owner))
+    return handed
+
+
+def _judged(
+    depth_mm: npt.NDArray[np.uint16], boxes: npt.NDArray[np.float64], planes: tuple[Plane, ...],
+    registration: Registration, cfg: ClassifyConfig, walls: WallSet, kernel: bool,
+    layout: npt.NDArray[np.float32] | None, surfaces: WallSet | None, image_candidates: npt.NDArray[np.bool_] | None,
+    dropped: frozenset[int], excluded: npt.NDArray[np.bool_] | None, points: npt.NDArray[np.float64],
+    support: npt.NDArray[np.int64], looked_past: npt.NDArray[np.intp],
+) -> Verdicts:
+    """classify_frame's verdicts from the boxes' reference points (N, 3; changed in place), their
+    support and the boxes they looked past."""
+    count = len(boxes)
     known = np.isfinite(points).all(axis=1)  # N
     # a box that is mostly a wall returning no depth (a mirror) and has little depth of its own
     # (none, or an occluder in front) is judged by the layout: on the wall
