@@ -43,7 +43,12 @@ class ClassifyConfig:
     claim_handover: bool = True
     """claim_overlaps, a second look: where both boxes were judged real and the box that looked
     past the other holds more of the surface (claim_handover_margin), the surface is its person
-    and the other box looks past it instead, and the frame is judged again."""
+    and the other box looks past it instead, and the frame is judged again: a real person's loose
+    box holding their whole body, and a reflection's box over part of it that kept the body as its
+    point (two boxes of one image: the holder is judged reflected, nothing changes). Session 15,
+    tuning sets: 7979 94.5 -> 97.4 % (precision 0.953 -> 0.965), 909 +0.3, 3838 +0.4, 1313 and 4646
+    +0.1, the ten others unchanged; real people unchanged on all fifteen. Held-out: 4242 +0.2, 6868
+    +0.4, 8484 +0.2, the seven others unchanged, real people unchanged."""
     claim_handover_margin: float = 0.3
     """claim_handover: by this fraction of the surface's pixels in either box."""
     min_points: int = 30
