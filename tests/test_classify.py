@@ -389,7 +389,8 @@ def frame_walk(depth: np.ndarray, jump_steps: float, plug: bool) -> int:
     rays = np.zeros((*depth.shape, 3), np.float32)
     rays[..., 2] = 1.0
     front = np.array([0.0, 0.0, -1.0, 2.97, 0.0])  # in front of the person: nearer than 2.97 m
-    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug, False, False)[0]
+    return framing(depth, 25, 30, 1, 3.0, 0.3, 0.01, 0.01, rays, front, 2000, 0, True, jump_steps, plug,
+                   False, False)[0]
 
 
 def test_a_frame_bar_a_few_cm_in_front_of_the_reflection_beside_it_closes_the_region() -> None:
