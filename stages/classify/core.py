@@ -816,7 +816,7 @@ def framed_margin_m(
     if seed is None:
         return None
     z = float(point_m[2])
-    front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
+    front = _level_front(z, cfg)
     if cfg.framed_upright_plane and up is not None:
         toward = -point_m + float(point_m @ up) * up  # horizontal, from the point toward the camera
         length = math.sqrt(float(toward @ toward))
@@ -824,6 +824,12 @@ def framed_margin_m(
             normal = toward / length
             front[:4] = (*normal, -float(normal @ point_m))
     return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels)
+
+
+def _level_front(z_m: float, cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
+    """kernels.framing's `front` for a person at depth z_m: the plane of constant depth (n . X + d
+    = 0 with n = (0, 0, -1), d = z_m) and the framed check's margin there."""
+    return np.array([0.0, 0.0, -1.0, z_m, cfg.framed_margin_fraction * _behind_margin(z_m, cfg)])
 
 
 def framed_beyond_range(
@@ -839,8 +845,7 @@ def framed_beyond_range(
     it), the region holding at least cfg.min_support_fraction of the window and returning depth in
     cfg.framed_beyond_range_far_fraction of its pixels."""
     r0, r1, c0, c1 = window
-    z = cfg.sensor_range_m
-    front = np.array([0.0, 0.0, -1.0, z, cfg.framed_margin_fraction * _behind_margin(z, cfg)])
+    front = _level_front(cfg.sensor_range_m, cfg)
     min_pixels = max(1, int(cfg.min_support_fraction * window_area(window)))
     return _framed(depth_mm, ((r0 + r1) // 2, (c0 + c1) // 2), max(r1 - r0, c1 - c0) // 2, 0.0, front,
                    registration, cfg, seen, min_pixels, cfg.framed_beyond_range_far_fraction) is not None
@@ -1114,21 +1119,16 @@ def classify_frame(
         excluded = None
     points = np.full((count, 3), np.nan, np.float64)  # Nx3
     support = np.zeros(count, np.int64)  # (N,) depth pixels behind each reference point
+    find_point = _kernel_point if kernel else _numpy_point
     for i, box in enumerate(boxes):
-        if kernel:
-            points[i], support[i] = _kernel_point(depth_mm, box, excluded, walls, registration, cfg)
-            continue
-        points[i], support[i] = _numpy_point(depth_mm, box, excluded, walls, registration, cfg)
+        points[i], support[i] = find_point(depth_mm, box, excluded, walls, registration, cfg)
     own_points, own_support = points.copy(), support.copy()
     looked_past = np.full(count, -1, np.intp)  # (N,) the box whose person the reference point looked past
     claims = overlapping_claims(boxes, points, depth_mm, registration, cfg) if cfg.claim_overlaps and count > 1 else {}
 
     def look_past(other: int, owner: int) -> None:
         claimed = (boxes[owner], float(points[owner, 2]))  # as it stands: it may have looked past a third
-        if kernel:
-            point, n = _kernel_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
-        else:
-            point, n = _numpy_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
+        point, n = find_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
         if np.isfinite(point).all():
             points[other], support[other], looked_past[other] = point, n, owner
 
