@@ -23,7 +23,9 @@ from stages.classify import (
     planes_in_boxes,
     reference_point,
 )
-from stages.classify.core import _kernel_point, _numpy_point, clutter_surfaces, surfaces_holding_box, unknown_verdicts
+from stages.classify.core import (
+    _kernel_point, _numpy_point, clutter_surfaces, framed_margin_m, surfaces_holding_box, unknown_verdicts,
+)
 from stages.classify.kernels import connects_in_front, framing, mask_pixels_in_windows
 from stages.classify.scenes import (
     PERSON_SIZE_M, Quad, Scene, build_scene, color_box, cuboid, cuboid_corners, mirror_room, plane_of, render, wall_x,
@@ -364,6 +366,28 @@ def test_a_mirror_whose_reflected_room_returns_no_depth_is_still_closed_by_its_f
     assert verdicts_of(beyond_range(framed_mirror_scene(with_frame=False))).verdict == ("real",)
 
 
+def test_a_wide_box_of_an_image_counts_the_glass_without_depth_towards_its_support() -> None:
+    # a 2 m wide free-standing mirror whose reflected room lies beyond the range; the detector's box
+    # of the image is much wider than the body (a person sitting, arms out): the body is under
+    # min_support_fraction of the box, the glass around it returns nothing (seed 1212's h04)
+    scene = beyond_range(framed_mirror_scene(with_frame=True, hole_x_m=1.0))
+    wide = dataclasses.replace(scene, boxes=scene.boxes + np.array([-260.0, 0.0, 260.0, 0.0], np.float32))
+    v = verdicts_of(wide)
+    assert v.verdict == ("reflected",) and v.plane_index[0] == -1
+    assert verdicts_of(wide, dataclasses.replace(CFG, framed_count_no_depth=False)).verdict == ("real",)
+    # the region counts the glass only for a box whose depth is its own: a body in front (a real
+    # person whose box the point looked past) would close it like a bar
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+    point = v.point_m[0].astype(np.float64)
+    window = registration.depth_box(wide.boxes[0].astype(np.float64), float(point[2]))
+    min_pixels = int(CFG.min_support_fraction * (window[1] - window[0]) * (window[3] - window[2]))
+    assert framed_margin_m(wide.depth_mm, point, registration, CFG, min_pixels, seen=True) is not None
+    assert framed_margin_m(wide.depth_mm, point, registration, CFG, min_pixels, seen=False) is None
+    # without the frame the glass's pixels without depth are the open room's
+    open_room = beyond_range(framed_mirror_scene(with_frame=False, hole_x_m=1.0))
+    assert verdicts_of(dataclasses.replace(open_room, boxes=wide.boxes)).verdict == ("real",)
+
+
 def test_a_speck_of_a_person_walled_in_by_nearer_things_is_no_mirror_image() -> None:
     # a real person behind furniture, seen through a gap: their few visible pixels are closed in by
     # nearer surfaces, but the region is far smaller than a person's minimal support in the box
@@ -619,6 +643,21 @@ def test_a_real_persons_loose_box_that_holds_their_whole_body_takes_it_from_a_re
     assert v.point_m[reflection][2] == pytest.approx(4.35, abs=0.01)
     kept = verdicts_of(scene, dataclasses.replace(CFG, claim_handover=False), kernel=kernel)
     assert kept.verdict[reflection] == "real" and kept.point_m[reflection][2] == pytest.approx(1.35, abs=0.01)
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_second_box_of_an_image_that_looked_past_it_onto_the_frame_takes_its_point_back(kernel: bool) -> None:
+    # the detector's second box over the image's left half and the mirror's left bar: the image's
+    # box owns the body, the second box looks past it and finds only a speck of the bar, in front
+    # of every wall; it takes back the body and is closed in by the frame (seed 5151's h04)
+    scene = framed_mirror_scene(with_frame=True)
+    corners = np.array([[x, y, 2.5] for x in (-0.36, 0.02) for y in (-0.3, 0.5)])
+    second = color_box(corners, scene.color_intrinsics, scene.color_from_depth).astype(np.float32)
+    scene = dataclasses.replace(scene, boxes=np.stack([scene.boxes[0], second]))
+    v = verdicts_of(scene, kernel=kernel)
+    assert v.verdict == ("reflected", "reflected") and v.point_m[1][2] == pytest.approx(3.85, abs=0.01)
+    kept = verdicts_of(scene, dataclasses.replace(CFG, claim_take_back=False), kernel=kernel)
+    assert kept.verdict == ("reflected", "real") and kept.point_m[1][2] == pytest.approx(2.5, abs=0.01)
 
 
 def test_l_shaped_room_person_in_the_other_arm_is_real() -> None:

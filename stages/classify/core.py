@@ -871,7 +871,7 @@ def _framed(
         cfg.framed_picture_border and cfg.framed_picture_corner and seen,
         cfg.framed_picture_border and cfg.framed_picture_bottom and cfg.framed_picture_opposite and seen,
     )
-    walked = pixels + (no_depth if z_m <= 0 else 0)
+    walked = pixels + (no_depth if z_m <= 0 or (cfg.framed_count_no_depth and seen) else 0)
     if status != 1 or walked < min_pixels or pixels < min_with_depth_fraction * walked:
         return None
     closed = sides == 0b1111 and border * 10 <= nearer
@@ -1137,8 +1137,11 @@ def classify_frame(
     judged = _judged(depth_mm, boxes, planes, registration, cfg, walls, kernel, layout, surfaces,
                      image_candidates, dropped, excluded, points.copy(), support, looked_past)
     handed = _handovers(claims, judged.verdict, own_points, boxes, depth_mm, registration, cfg)
-    if not handed:
+    taken_back = _taken_back(judged.verdict, looked_past, points, support, boxes, registration, cfg)
+    if not handed and not taken_back:
         return judged
+    for i in taken_back:
+        points[i], support[i], looked_past[i] = own_points[i], own_support[i], -1
     for holder, box in handed:  # the holder's person is its own again; the other box looks past it
         points[holder], support[holder], looked_past[holder] = own_points[holder], own_support[holder], -1
         points[box], support[box], looked_past[box] = own_points[box], own_support[box], -1
@@ -1173,6 +1176,25 @@ def _handovers(
         if both and on[0].size - on[1].size >= cfg.claim_handover_margin * both:
             handed.append((other, owner))
     return handed
+
+
+def _taken_back(
+    verdict: tuple[Verdict, ...], looked_past: npt.NDArray[np.intp], points: npt.NDArray[np.float64],
+    support: npt.NDArray[np.int64], boxes: npt.NDArray[np.float64], registration: Registration,
+    cfg: ClassifyConfig,
+) -> list[int]:
+    """cfg.claim_take_back: the boxes judged `real` that looked past a box judged `reflected` and
+    whose reference point there rests on under cfg.min_support_fraction of their depth window."""
+    if not cfg.claim_take_back:
+        return []
+    taken = []
+    for i in np.flatnonzero(looked_past >= 0):
+        if verdict[i] != "real" or verdict[looked_past[i]] != "reflected":
+            continue
+        window = registration.depth_box(boxes[i], float(points[i, 2]))
+        if support[i] < cfg.min_support_fraction * window_area(window):
+            taken.append(int(i))
+    return taken
 
 
 def _judged(
