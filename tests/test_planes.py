@@ -393,3 +393,38 @@ def test_a_door_grows_over_the_strips_beside_a_mirror_that_shows_the_room() -> N
     assert float(np.asarray(holes_only.extent_m)[:, 0].max()) < mx0 + 0.1  # no hole: no growth
     assert float(np.asarray(grown.extent_m)[:, 0].max()) > x1 - 0.02  # the whole door
     assert not (grown.mask & (index == 3)).any()  # not over the mirror's image
+
+
+def test_a_walls_extent_ends_where_the_wall_does_on_a_pitched_camera() -> None:
+    # a side wall 1 m to the right of a camera pitched 25 deg down, floor to ceiling, ending 3.5 m
+    # ahead (the inner corner of an L-shaped room; the other arm beyond the sensor's range). The
+    # frustum cuts the wall's visible part slantwise, so its inliers' principal axes lie off the
+    # upright and the rectangle along them reaches almost a metre past the wall's end, where a
+    # person in the other arm would be behind it; along the room's upright the extent is the wall's
+    from stages.classify.scenes import Quad, render
+
+    pitch = np.deg2rad(25.0)
+    up = np.array([0.0, -np.cos(pitch), -np.sin(pitch)])  # the room's up, in the camera's frame
+    ahead = np.array([0.0, -np.sin(pitch), np.cos(pitch)])  # level, straight ahead
+    right, below_m, above_m, end_m = np.array([1.0, 0.0, 0.0]), 1.8, 0.7, 3.5
+
+    def quad(center: np.ndarray, u: np.ndarray, v: np.ndarray, half_u: float, half_v: float, label: str) -> Quad:
+        return Quad(tuple(center), tuple(u), tuple(v), half_u, half_v, label)
+
+    middle_m = (above_m - below_m) / 2
+    quads = [quad(right + (0.3 + end_m) / 2 * ahead + middle_m * up, ahead, up, (end_m - 0.3) / 2,
+                  (above_m + below_m) / 2, "wall"),
+             quad(-below_m * up + 4.0 * ahead, right, ahead, 4.0, 4.0, "floor"),
+             quad(7.0 * ahead + middle_m * up, right, up, 5.0, (above_m + below_m) / 2, "wall")]
+    depth_mm, index = render(quads, K)
+    depth_mm = np.where(depth_mm > 4500, 0, depth_mm).astype(np.uint16)  # the far wall: beyond the range
+    code = {"wall": 1, "floor": 2}
+    labels = np.vectorize(lambda i: code[quads[i].label] if i >= 0 else 0)(index).astype(np.uint8)
+    frame = frame_of(depth_mm, one_hot_layout(np.where(depth_mm > 0, labels, 0)))
+
+    def reach_m(cfg: PlanesConfig) -> float:  # how far ahead the side wall's extent reaches
+        (wall,) = [p for p in next(fit_planes_stage(iter([frame]), cfg)).planes if p.label == "wall"]
+        return float((np.asarray(wall.extent_m) @ ahead).max())
+
+    assert reach_m(CFG) == pytest.approx(end_m, abs=0.02)
+    assert reach_m(PlanesConfig(wall_upright_extent=False)) > end_m + 0.5

@@ -103,6 +103,20 @@ class PlanesConfig:
     between them, and a person seen there "within" it (seed 2525's h03, lying on a bed 4.4 m away).
     The door around a mirror stays one surface: its pieces are a mirror's width apart."""
 
+    wall_upright_extent: bool = True
+    """A wall's extent, like a clutter plane's with clutter_upright_extent, is its inliers'
+    rectangle along the room's horizontal and upright directions. The view frustum cuts a wall's
+    visible part slantwise, so the inliers' principal axes lie off the upright and the rectangle
+    along them reaches past the wall's end at a corner; the classify stage's full-height strip is
+    the horizontal span of those corners, so a person seen just past a wall's end (the inner corner
+    of an L-shaped room) was behind it. Session 16, on the 28 classify sets (reflections flagged /
+    real people flagged): seed 3131 (made that session, 1.4 % of its real people flagged: a person
+    walking out of an L's other arm past the inner corner) 99.5 / 1.4 -> 99.7 / 0.5 %, 5151 96.4 /
+    0.7 -> 96.4 / 0.0, 4242 real 0.4 -> 0.1, 3535 0.4 -> 0.1, 3838 0.3 -> 0.1 (reflections 83.3 ->
+    82.9), 8484 reflections 99.0 -> 99.6; 4747 98.5 -> 96.6 % (a wardrobe's mirror at 4.3-5 m whose
+    image lies beyond the range, held by the wardrobe front the layout calls wall only through the
+    turned rectangle: the front's part on the mirror's far side is beyond the range too); 1212 one
+    real person more (0.0 -> 0.1 %); the others unchanged or within one detection."""
     clutter_upright_extent: bool = True
     """A clutter plane's extent is its inliers' rectangle along the room's horizontal and upright
     directions in the plane (furniture fronts stand upright; up from the floor or ceiling fitted in
@@ -258,6 +272,9 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
             for class_index, name in enumerate(LAYOUT_CLASSES):
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
+            if cfg.wall_upright_extent and any(p.label in ("floor", "ceiling") for p in found):
+                up = up_direction(found)
+                found = [_upright_extent(p, points_m, up) if p.label == "wall" else p for p in found]
             if cfg.fit_clutter:
                 other = labels == 0  # HxW
                 clutter = fit_planes(points_m, other, CLUTTER_PLANE_LABEL, cfg)
@@ -350,7 +367,9 @@ def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDA
     """The plane with its extent the rectangle of its inliers along the horizontal and the upright
     directions in the plane (`up`, the room's), not along their principal axes: a door's inliers
     around a mirror set off its middle have principal axes a few degrees off the upright, and the
-    rectangle along them cuts off the door's corners."""
+    rectangle along them cuts off the door's corners. Only the mask's outer boundary pixels are
+    read: on a plane the in-plane coordinates change monotonically along any line of pixels, so
+    their extremes lie there (a wall's mask holds up to ~100 k pixels, its boundary ~2 k)."""
     normal = np.asarray(plane.normal, np.float64)
     across = np.cross(up, normal)
     length = float(np.linalg.norm(across))
@@ -358,9 +377,11 @@ def _upright_extent(plane: Plane, points_m: npt.NDArray[np.float32], up: npt.NDA
         return plane
     across /= length
     axes = np.stack([across, np.cross(normal, across)])  # 2x3: horizontal, upright in the plane
-    x, y, width, height = cv2.boundingRect(plane.mask.view(np.uint8))  # indexing a crop: ~5x faster
-    window = (slice(y, y + height), slice(x, x + width))
-    uv = (points_m[window][plane.mask[window]].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
+    contours, _ = cv2.findContours(plane.mask.view(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return plane
+    edge = np.concatenate(contours).reshape(-1, 2)  # Nx2: x, y
+    uv = (points_m[edge[:, 1], edge[:, 0]].astype(np.float64) - plane.center_m) @ axes.T  # Nx2
     return replace(plane, extent_m=_rectangle_m(plane.center_m, axes, uv))
 
 
