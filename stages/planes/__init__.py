@@ -105,7 +105,8 @@ class PlanesConfig:
 
     wall_upright_extent: bool = True
     """A wall's extent, like a clutter plane's with clutter_upright_extent, is its inliers'
-    rectangle along the room's horizontal and upright directions. The view frustum cuts a wall's
+    rectangle along the room's horizontal and upright directions (up from the floor or ceiling
+    fitted in the same frame; without either, along the inliers' principal axes). The view frustum cuts a wall's
     visible part slantwise, so the inliers' principal axes lie off the upright and the rectangle
     along them reaches past the wall's end at a corner; the classify stage's full-height strip is
     the horizontal span of those corners, so a person seen just past a wall's end (the inner corner
