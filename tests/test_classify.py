@@ -1057,6 +1057,47 @@ def test_smoothing_votes_away_a_single_flipped_frame() -> None:
         assert smoothed == [i == 4 and window > 1 for i in range(len(sequence))]  # marked where it overrode
 
 
+def test_the_centred_vote_has_no_lag_at_a_tracks_start_and_keeps_the_frames_in_order() -> None:
+    # a reflection's track whose first two frames were judged real (the person half in the mirror):
+    # the trailing vote keeps the third real too; the centred one sees the frames ahead
+    from stages.classify.tracker import CentredVote
+
+    box = np.array([[100, 100, 200, 400]], float)
+    scene = mirror_room()[0]
+
+    def run(sequence: list[str]) -> tuple[list[str], list[Frame]]:
+        trailing, centred, vote = Tracker(smooth_window=5), Tracker(smooth_window=5, vote=False), CentredVote(2)
+        lagging, out = [], []
+        for i, verdict in enumerate(sequence):
+            lagging.append(trailing.judge(trailing.update(i, box), one_verdict(verdict)).verdict[0])
+            ids = centred.update(i, box)
+            out += vote.push(scene_frame(scene, i, verdicts=centred.judge(ids, one_verdict(verdict))), ids)
+        return lagging, out + vote.flush()
+
+    lagging, out = run(["real", "real"] + ["reflected"] * 6)
+    assert lagging == ["real"] * 3 + ["reflected"] * 5
+    assert [f.index for f in out] == list(range(8))
+    assert [f.verdicts.verdict[0] for f in out] == ["real"] * 2 + ["reflected"] * 6
+    assert not any(f.verdicts.smoothed[0] for f in out)
+    _, out = run(["reflected"] * 2 + ["real"] + ["reflected"] * 2)  # one flipped frame, voted away
+    assert [f.verdicts.verdict[0] for f in out] == ["reflected"] * 5
+    assert [bool(f.verdicts.smoothed[0]) for f in out] == [False, False, True, False, False]
+
+
+def test_the_stage_with_the_centred_vote_gives_every_frame_once_in_order() -> None:
+    scene, real, reflection = mirror_room()
+    frames = [scene_frame(scene, i) for i in range(6)] + [scene_frame(scene, 3, depth_mm=None)]
+    frames += [scene_frame(scene, i, recording="other") for i in range(3)]
+    out = list(classify(iter(frames), dataclasses.replace(CFG, smooth_centred=True)))
+    assert [(f.recording, f.index) for f in out] == [(f.recording, f.index) for f in frames]
+    for frame in out:
+        if frame.problems:
+            assert frame.verdicts.verdict == ("unknown", "unknown")
+        else:
+            assert frame.verdicts.verdict[real] == "real" and frame.verdicts.verdict[reflection] == "reflected"
+    assert list(out[-1].verdicts.track_id) == [0, 1]  # tracks restart with a new recording
+
+
 def test_smoothing_that_turns_a_paired_reflection_drops_its_pair() -> None:
     # two tracks side by side: a real person and a box judged their reflection in one frame only
     boxes = np.array([[100, 100, 200, 400], [600, 100, 700, 400]], float)

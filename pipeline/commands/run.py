@@ -46,6 +46,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "falls, see ClassifyConfig.mirror_image_check")
     p.add_argument("--smooth-window", type=int, default=9,
                    help="smooth verdicts along each track over this many frames (majority); 0: off (default 9)")
+    p.add_argument("--smooth-trailing", action="store_true",
+                   help="smooth over the last --smooth-window frames only (a stream that cannot wait); by default "
+                        "the window is centred on the frame and frames are held back half of it")
     p.add_argument("--no-track-fill", action="store_true",
                    help="keep `unknown` where the depth does not see a tracked detection, instead of its "
                         "track's last known verdict (ClassifyConfig.track_fill)")
@@ -98,7 +101,8 @@ def build_config(args: argparse.Namespace) -> PipelineConfig:
         layout = LayoutConfig(weights=str(args.layout_weights) if args.layout_weights else None, device=args.device,
                               reuse=not args.no_layout_reuse)
         planes = PlanesConfig(fit_clutter=not args.no_clutter_check)
-        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window, track_fill=not args.no_track_fill,
+        classify = ClassifyConfig(rule=args.rule, smooth_window=args.smooth_window,
+                                  smooth_centred=not args.smooth_trailing, track_fill=not args.no_track_fill,
                                   opening_check=not args.no_opening_check,
                                   framed_picture_border=not args.no_framed_border,
                                   clutter_check=not args.no_clutter_check,

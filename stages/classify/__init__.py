@@ -31,7 +31,7 @@ from stages.classify.core import (
     reference_point,
     unknown_verdicts,
 )
-from stages.classify.tracker import Tracker, box_iou
+from stages.classify.tracker import CentredVote, Tracker, box_iou
 
 __all__ = [
     "ClassifyConfig",
@@ -105,8 +105,9 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
     """Adds `verdicts` (one per detection, none dropped) and timings_ms["classify"]. The kernels
     are loaded (or compiled) before the first frame, outside its timing."""
     warm_up()
+    vote = CentredVote(cfg.smooth_window // 2) if cfg.smooth_centred and cfg.smooth_window > 1 else None
     tracker = Tracker(cfg.track_min_iou, cfg.track_max_age_frames, cfg.smooth_window,
-                      fill_unknown=cfg.track_fill)
+                      fill_unknown=cfg.track_fill, vote=vote is None)
     recording: str | None = None
     walls_key: tuple[object, ...] | None = None
     walls: WallSet | None = None
@@ -114,6 +115,8 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
     for frame in frames:
         start = time.perf_counter()
         if frame.recording != recording:
+            if vote is not None:
+                yield from vote.flush()
             tracker.reset()
             recording = frame.recording
         detections = frame.detections
@@ -145,10 +148,16 @@ def classify(frames: Iterable[Frame], cfg: ClassifyConfig) -> Iterator[Frame]:
                 verdicts = dataclasses.replace(verdicts, track_id=track_id)
         problems = frame.problems + ((problem,) if problem is not None else ())
         elapsed_ms = (time.perf_counter() - start) * 1e3
-        yield dataclasses.replace(
+        judged = dataclasses.replace(
             frame,
             verdicts=verdicts,
             problems=problems,
             timings_ms={**frame.timings_ms, "classify": elapsed_ms},
         )
+        if vote is None:
+            yield judged
+        else:
+            yield from vote.push(judged, track_id if problem is None else None)
+    if vote is not None:
+        yield from vote.flush()
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from recordings.frame import Verdict, Verdicts
+from recordings.frame import Frame, Verdict, Verdicts
 
 
 def box_iou(a: npt.NDArray[np.floating], b: npt.NDArray[np.floating]) -> npt.NDArray[np.float64]:
@@ -52,12 +52,14 @@ class Tracker:
     """Assigns track ids to each frame's boxes; call `reset()` between recordings."""
 
     def __init__(
-        self, min_iou: float = 0.3, max_age_frames: int = 5, smooth_window: int = 0, fill_unknown: bool = False
+        self, min_iou: float = 0.3, max_age_frames: int = 5, smooth_window: int = 0, fill_unknown: bool = False,
+        vote: bool = True,
     ):
         self.min_iou = min_iou
         self.max_age_frames = max_age_frames
         self.smooth_window = smooth_window
         self.fill_unknown = fill_unknown
+        self.vote = vote  # False: the window still serves the fill; a CentredVote smooths later
         self._tracks: list[_Track] = []
         self._next_id = 0
 
@@ -118,7 +120,7 @@ class Tracker:
                 continue
             if verdict[i] != "unknown":
                 track.verdicts.append(verdict[i])
-                if self.smooth_window > 1:
+                if self.vote and self.smooth_window > 1:
                     majority = _majority(track.verdicts, verdict[i])
                     smoothed[i] = majority != verdict[i]
                     verdict[i] = majority
@@ -129,14 +131,75 @@ class Tracker:
                 track.verdicts_infinite.append(infinite[i])
             elif self.fill_unknown and track.verdicts_infinite:
                 infinite[i] = _majority(track.verdicts_infinite, track.verdicts_infinite[-1])
-        pair = verdicts.pair_index.copy()
-        for i, partner in enumerate(pair.tolist()):  # a pair is a reflection and the real person it mirrors
-            if partner >= 0 and (verdict[i] != "reflected" or verdict[partner] != "real"):
-                pair[i] = -1
         return dataclasses.replace(
-            verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite), pair_index=pair,
-            track_id=np.asarray(track_ids, np.int32), from_track=from_track, smoothed=smoothed,
+            verdicts, verdict=tuple(verdict), verdict_infinite=tuple(infinite),
+            pair_index=_kept_pairs(verdicts.pair_index, verdict), track_id=np.asarray(track_ids, np.int32),
+            from_track=from_track, smoothed=smoothed,
         )
+
+
+def _kept_pairs(pair_index: npt.NDArray[np.int32], verdict: list[Verdict]) -> npt.NDArray[np.int32]:
+    """pair_index less the pairs whose reflection or real person a vote turned (a pair is a
+    reflection and the real person it mirrors)."""
+    pair = pair_index.copy()
+    for i, partner in enumerate(pair.tolist()):
+        if partner >= 0 and (verdict[i] != "reflected" or verdict[partner] != "real"):
+            pair[i] = -1
+    return pair
+
+
+class CentredVote:
+    """Offline smoothing along tracks: each frame's own verdicts (not those filled from the track)
+    become the majority of their track's own verdicts within `half` frames either side (ties keep
+    this frame's), marked in `smoothed`. Frames are held back until `half` frames later have come
+    (or `flush`); they come out in order."""
+
+    def __init__(self, half: int):
+        self.half = half
+        self._pending: deque[tuple[npt.NDArray[np.int32] | None, Frame]] = deque()
+        self._own: dict[int, dict[int, Verdict]] = {}  # track id -> frame index -> own verdict
+
+    def push(self, frame: Frame, track_ids: npt.NDArray[np.int32] | None) -> list[Frame]:
+        """Hold this frame (its `verdicts` this frame's, track ids set); returns the frames whose
+        window is complete now, voted."""
+        assert frame.verdicts is not None
+        if track_ids is not None:
+            for i, track_id in enumerate(track_ids.tolist()):
+                if frame.verdicts.verdict[i] != "unknown" and not frame.verdicts.from_track[i]:
+                    self._own.setdefault(track_id, {})[frame.index] = frame.verdicts.verdict[i]
+        self._pending.append((track_ids, frame))
+        ready = []
+        while self._pending and self._pending[0][1].index <= frame.index - self.half:
+            ready.append(self._voted(*self._pending.popleft()))
+        return ready
+
+    def flush(self) -> list[Frame]:
+        """Every frame still held, voted on what has come; the vote starts afresh (a new recording)."""
+        ready = [self._voted(*entry) for entry in self._pending]
+        self._pending.clear()
+        self._own.clear()
+        return ready
+
+    def _voted(self, track_ids: npt.NDArray[np.int32] | None, frame: Frame) -> Frame:
+        verdicts = frame.verdicts
+        assert verdicts is not None
+        if track_ids is None:
+            return frame
+        verdict, smoothed = list(verdicts.verdict), verdicts.smoothed.copy()
+        for i, track_id in enumerate(track_ids.tolist()):
+            own = self._own.get(track_id, {})
+            if frame.index not in own or verdicts.from_track[i]:
+                continue
+            window = [v for k, v in own.items() if abs(k - frame.index) <= self.half]
+            majority = _majority(deque(window), verdict[i])
+            smoothed[i] = majority != verdict[i]
+            verdict[i] = majority
+        for own in self._own.values():  # what no later frame's window reaches
+            for k in [k for k in own if k < frame.index - self.half]:
+                del own[k]
+        voted = dataclasses.replace(verdicts, verdict=tuple(verdict), smoothed=smoothed,
+                                    pair_index=_kept_pairs(verdicts.pair_index, verdict))
+        return dataclasses.replace(frame, verdicts=voted)
 
 
 def _majority(history: deque[Verdict], tie: Verdict) -> Verdict:
