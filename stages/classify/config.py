@@ -332,7 +332,7 @@ class ClassifyConfig:
     trailing window (reflections flagged / real people flagged): better on 19 (4646 96.8 / 0.3 ->
     98.1 / 0.0 %, 5757 97.9 / 0.5 -> 98.8 / 0.1, 3434 97.4 / 1.6 -> 98.5 / 1.3, 909 95.2 -> 96.2,
     5151 96.4 -> 97.4, 6161 98.0 / 0.2 -> 98.4 / 0.0, 4242 95.5 / 0.1 -> 96.1 / 0.0, 6868 97.6 ->
-    98.1, 1313 97.9 -> 98.6), real people flagged fewer on 13 and more on none; reflections fewer
+    98.1, 1313 97.9 -> 98.6), real people flagged fewer on 16 and more on none; reflections fewer
     on 4747 (96.6 -> 95.9), 606 (96.4 -> 96.2) and 9595 (99.5 -> 99.4, real 0.3 -> 0.1)."""
     track_fill: bool = True
     """An `unknown` verdict of a tracked detection in a frame that was judged takes its track's
