@@ -318,21 +318,21 @@ class ClassifyConfig:
     """A track unseen for more frames than this ends."""
     smooth_window: int = 9
     """Majority vote of the last n known verdicts along a track, this frame's included (0 or 1:
-    off; ties keep this frame's). Only `verdict`: `verdict_infinite`, the paper's rule, stays per
+    off; ties keep this frame's; centred on the frame with smooth_centred). Only `verdict`: `verdict_infinite`, the paper's rule, stays per
     frame. Chosen in session 14 on the twelve tuning sets (synthetic recordings at 5 fps), against
     no smoothing: window 5 +30 reflections flagged and 7 real people fewer, window 9 +29 and 16
     fewer (1313 97.1 -> 97.8 % and real people 1.0 -> 0.7 %, 3434 93.1 -> 95.3 % and 2.0 -> 1.6 %,
     808 98.2 -> 99.0 %, 7979 95.4 -> 94.5 %); docs/classify_e2e.md. A window in frames: 9 is 1.8 s at
     5 fps and 0.3 s at a Kinect's 30."""
     smooth_centred: bool = True
-    """The smoothing window centred on the frame (smooth_window // 2 frames either side), for
-    reprocessing recordings: the stage holds frames back that many frames. False: the last
-    smooth_window frames (a stream that cannot wait), whose vote lags at a track's start and
-    follows a run of wrong frames for longer. Session 16, on the 28 classify sets against the
-    trailing window (reflections flagged / real people flagged): better on 19 (4646 96.8 / 0.3 ->
-    98.1 / 0.0 %, 5757 97.9 / 0.5 -> 98.8 / 0.1, 3434 97.4 / 1.6 -> 98.5 / 1.3, 909 95.2 -> 96.2,
-    5151 96.4 -> 97.4, 6161 98.0 / 0.2 -> 98.4 / 0.0, 4242 95.5 / 0.1 -> 96.1 / 0.0, 6868 97.6 ->
-    98.1, 1313 97.9 -> 98.6), real people flagged fewer on 16 and more on none; reflections fewer
+    """The smoothing window centred on the frame (the track's known verdicts within smooth_window // 2
+    frames either side), for reprocessing recordings: the stage holds frames back that many frames.
+    False: the last smooth_window known verdicts (a stream that cannot wait), whose vote lags at a
+    track's start and follows a run of wrong frames for longer. Session 16, on the 28 classify sets
+    against the trailing window (reflections flagged / real people flagged): better on 19 (4646 96.8
+    / 0.3 -> 98.1 / 0.0 %, 5757 97.9 / 0.5 -> 98.8 / 0.1, 3434 97.4 / 1.6 -> 98.5 / 1.3, 909 95.2 ->
+    96.2, 5151 96.4 -> 97.4, 6161 98.0 / 0.2 -> 98.4 / 0.0, 4242 95.5 / 0.1 -> 96.1 / 0.0, 6868 97.6
+    -> 98.1, 1313 97.9 -> 98.6), real people flagged fewer on 16 and more on none; reflections fewer
     on 4747 (96.6 -> 95.9), 606 (96.4 -> 96.2) and 9595 (99.5 -> 99.4, real 0.3 -> 0.1)."""
     track_fill: bool = True
     """An `unknown` verdict of a tracked detection in a frame that was judged takes its track's

@@ -6,8 +6,9 @@ it needs no scipy. State lives in the `Tracker` object, one per recording.
 Along a track, `Tracker.judge` can smooth verdicts (majority of the last n known ones) and fill an
 `unknown` verdict from the track's known ones: a person, or a reflection, who walks out of the depth
 camera's field of view (the color camera sees wider) or onto no-return pixels stays what they were
-judged to be while the depth saw them. Only earlier frames count (the stage streams); a filled
-verdict is marked (`Verdicts.from_track`) and keeps no margin, plane or point.
+judged to be while the depth saw them. The fill counts only earlier frames; a filled verdict is
+marked (`Verdicts.from_track`) and keeps no margin, plane or point. `CentredVote` smooths with the
+frames after as well, holding frames back (recordings are reprocessed, not streamed).
 """
 
 from __future__ import annotations
@@ -194,9 +195,11 @@ class CentredVote:
             majority = _majority(deque(window), verdict[i])
             smoothed[i] = majority != verdict[i]
             verdict[i] = majority
-        for own in self._own.values():  # what no later frame's window reaches
+        for track_id, own in list(self._own.items()):  # what no later frame's window reaches
             for k in [k for k in own if k < frame.index - self.half]:
                 del own[k]
+            if not own:
+                del self._own[track_id]
         voted = dataclasses.replace(verdicts, verdict=tuple(verdict), smoothed=smoothed,
                                     pair_index=_kept_pairs(verdicts.pair_index, verdict))
         return dataclasses.replace(frame, verdicts=voted)
