@@ -1126,6 +1126,9 @@ def classify_frame(
     looked_past = np.full(count, -1, np.intp)  # (N,) the box whose person the reference point looked past
     claims = overlapping_claims(boxes, points, depth_mm, registration, cfg) if cfg.claim_overlaps and count > 1 else {}
 
+    def own_point(i: int) -> None:  # the box's first reference point, its depth its own
+        points[i], support[i], looked_past[i] = own_points[i], own_support[i], -1
+
     def look_past(other: int, owner: int) -> None:
         claimed = (boxes[owner], float(points[owner, 2]))  # as it stands: it may have looked past a third
         point, n = find_point(depth_mm, boxes[other], excluded, walls, registration, cfg, claimed)
@@ -1141,10 +1144,10 @@ def classify_frame(
     if not handed and not taken_back:
         return judged
     for i in taken_back:
-        points[i], support[i], looked_past[i] = own_points[i], own_support[i], -1
+        own_point(i)
     for holder, box in handed:  # the holder's person is its own again; the other box looks past it
-        points[holder], support[holder], looked_past[holder] = own_points[holder], own_support[holder], -1
-        points[box], support[box], looked_past[box] = own_points[box], own_support[box], -1
+        own_point(holder)
+        own_point(box)
         look_past(box, holder)
     return _judged(depth_mm, boxes, planes, registration, cfg, walls, kernel, layout, surfaces,
                    image_candidates, dropped, excluded, points, support, looked_past)

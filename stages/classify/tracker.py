@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter, deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -192,7 +193,7 @@ class CentredVote:
             if frame.index not in own or verdicts.from_track[i]:
                 continue
             window = [v for k, v in own.items() if abs(k - frame.index) <= self.half]
-            majority = _majority(deque(window), verdict[i])
+            majority = _majority(window, verdict[i])
             smoothed[i] = majority != verdict[i]
             verdict[i] = majority
         for track_id, own in list(self._own.items()):  # what no later frame's window reaches
@@ -205,7 +206,7 @@ class CentredVote:
         return dataclasses.replace(frame, verdicts=voted)
 
 
-def _majority(history: deque[Verdict], tie: Verdict) -> Verdict:
+def _majority(history: Iterable[Verdict], tie: Verdict) -> Verdict:
     """The most common verdict in `history`; `tie` when two are equally common."""
     (top, top_count), *rest = Counter(history).most_common()
     return top if not rest or rest[0][1] < top_count else tie

@@ -106,9 +106,9 @@ class PlanesConfig:
     wall_upright_extent: bool = True
     """A wall's extent, like a clutter plane's with clutter_upright_extent, is its inliers'
     rectangle along the room's horizontal and upright directions (up from the floor or ceiling
-    fitted in the same frame; without either, along the inliers' principal axes). The view frustum cuts a wall's
-    visible part slantwise, so the inliers' principal axes lie off the upright and the rectangle
-    along them reaches past the wall's end at a corner; the classify stage's full-height strip is
+    fitted in the same frame; without either, along the inliers' principal axes). The view frustum
+    cuts a wall's visible part slantwise, so the inliers' principal axes lie off the upright and
+    the rectangle along them reaches past the wall's end at a corner; the classify stage's full-height strip is
     the horizontal span of those corners, so a person seen just past a wall's end (the inner corner
     of an L-shaped room) was behind it. Session 16, on the 28 classify sets (reflections flagged /
     real people flagged): seed 3131 (made that session, 1.4 % of its real people flagged: a person
@@ -273,13 +273,12 @@ def fit_planes_stage(frames: Iterable[Frame], cfg: PlanesConfig) -> Iterator[Fra
             for class_index, name in enumerate(LAYOUT_CLASSES):
                 found += fit_planes(points_m, labels == class_index + 1, name, cfg)
             found = _upright_walls(found, cfg)
+            up = up_direction(found)  # from the floor or ceiling (the camera's -y without either)
             if cfg.wall_upright_extent and any(p.label in ("floor", "ceiling") for p in found):
-                up = up_direction(found)
                 found = [_upright_extent(p, points_m, up) if p.label == "wall" else p for p in found]
             if cfg.fit_clutter:
                 other = labels == 0  # HxW
                 clutter = fit_planes(points_m, other, CLUTTER_PLANE_LABEL, cfg)
-                up = up_direction(found)
                 if cfg.clutter_upright_extent:
                     upright = [p for p in clutter if _upright(p, up, cfg.clutter_max_tilt_deg)]
                     clutter = [_upright_extent(p, points_m, up) for p in upright]
