@@ -40,6 +40,16 @@ def room_facing_wall(yaw_deg: float = 0.0, boxes: tuple[Box, ...] = ()) -> Room:
     return Room((4.0, 5.0, 2.5), boxes, np.stack([right, down, forward]), np.array([2.0, 0.3, 1.6]))
 
 
+def pitched_camera(yaw_deg: float) -> Room:
+    """A 4 x 4.5 x 2.6 m room; camera 1 m from the left wall at 1.7 m, pitched 18 deg down."""
+    yaw, pitch = np.deg2rad(90 + yaw_deg), np.deg2rad(18.0)
+    level = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    right = np.array([np.sin(yaw), -np.cos(yaw), 0.0])
+    forward = level * np.cos(pitch) - np.array([0.0, 0.0, np.sin(pitch)])
+    down = np.cross(forward, right)
+    return Room((4.0, 4.5, 2.6), (), np.stack([right, down, forward]), np.array([1.0, 0.1, 1.7]))
+
+
 def noisy(room: Room, seed: int) -> np.ndarray:
     return render(room, K, np.random.default_rng(seed))[0]
 
@@ -164,6 +174,19 @@ def test_a_moved_camera_or_a_changed_room_is_segmented_again():
     assert [f.layout_reused for f in out] == [False, True, False, True, False]
 
 
+def test_a_slow_pan_is_segmented_again():
+    """Turning 0.4 deg a frame toward the near side wall makes a third of the layout nearer and none
+    of it farther: as if a person stood in front, under both limits, for as long as the pan lasts.
+    Most of it is nearer by centimetres, not the decimetres an occluder is: the camera turned."""
+    model = all_wall_model()
+    frames = [frame_of(noisy(pitched_camera(0.4 * i), i), i) for i in range(8)]
+    unchecked = list(segment_layout(frames, model, LayoutConfig(reuse_max_shifted_fraction=0)))
+    assert [f.layout_reused for f in unchecked] == [False] + [True] * 7  # 2.8 deg off by the end
+    out = list(segment_layout(frames, model, LayoutConfig()))
+    assert [f.layout_reused for f in out][:3] == [False, True, False]
+    assert sum(not f.layout_reused for f in out) >= 3
+
+
 def test_reuse_off_and_reuse_age_limit():
     model = all_wall_model()
     frames = [frame_of(noisy(room_facing_wall(), s), s) for s in range(5)]
@@ -186,6 +209,12 @@ def test_layout_changed_by_hand():
     assert not layout_changed(reference, mask, occluded, cfg).changed
     occluded[:30] = 900  # 60 % nearer
     assert layout_changed(reference, mask, occluded, cfg).changed
+    assert layout_changed(reference, mask, occluded, cfg).shifted_fraction == 0  # 1.1 m nearer: occluded
+    turned = same.copy()
+    turned[:2] -= 60  # 4 % of the layout 6 cm nearer: the same wall, seen from a turned camera
+    check = layout_changed(reference, mask, turned, cfg)
+    assert check.changed and check.shifted_fraction == pytest.approx(0.04)
+    assert not layout_changed(reference, mask, turned, LayoutConfig(reuse_max_shifted_fraction=0)).changed
     farther = same.copy()
     farther[:4] += 100  # 8 % of the layout 10 cm farther
     check = layout_changed(reference, mask, farther, cfg)

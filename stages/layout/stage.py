@@ -79,6 +79,17 @@ class LayoutConfig:
     """Re-segment when more than this fraction of compared layout pixels got farther."""
     reuse_max_nearer_fraction: float = 0.5
     """Re-segment when more than this fraction got nearer (more than people occlude)."""
+    reuse_max_shifted_fraction: float = 0.02
+    """Re-segment when more than this fraction of compared layout pixels got nearer by less than
+    reuse_occluder_min_m: the same surfaces seen from a camera that turned, not something in front
+    of them. A slow pan makes most of the layout a little nearer frame by frame, under
+    reuse_max_farther_fraction's and reuse_max_nearer_fraction's limits for seconds (seed 101's h05,
+    a 19 deg pan: 39 % of the layout nearer, 23 % of it by under 0.1 m, and the reused planes
+    0.2-0.4 m off the wall); people walking past a fixed camera leave at most 1.2 % so (the 33
+    fixed households of seeds 101, 202, 505, 4242 and 7979). 0: off."""
+    reuse_occluder_min_m: float = 0.1
+    """A layout pixel nearer by at least this is occluded (a person stands in front of it); nearer
+    by less (and beyond the noise), it shifted (reuse_max_shifted_fraction)."""
     reuse_min_compared_fraction: float = 0.5
     """Re-segment when fewer than this fraction of the layout pixels still have depth."""
     reuse_max_revealed_fraction: float = 0.02
@@ -275,6 +286,7 @@ class ReuseCheck:
     compared_fraction: float  # of the reference's layout pixels with depth
     farther_fraction: float  # of compared
     nearer_fraction: float  # of compared
+    shifted_fraction: float  # of compared: nearer by less than reuse_occluder_min_m
     revealed_fraction: float  # of all pixels: other in the reference, now farther or without depth
     changed: bool
 
@@ -298,25 +310,30 @@ def layout_changed(
     n_both = int(both.sum())
     if n_layout == 0:
         # Nothing to compare with (no layout seen): segment again.
-        return ReuseCheck(0, 0.0, 0.0, 0.0, 0.0, True)
+        return ReuseCheck(0, 0.0, 0.0, 0.0, 0.0, 0.0, True)
     threshold_mm = _noise_mm(reference_depth_mm, cfg)[both]
     difference_mm = current[both] - reference[both]  # + farther
     farther = float((difference_mm > threshold_mm).sum()) / max(n_both, 1)
-    nearer = float((difference_mm < -threshold_mm).sum()) / max(n_both, 1)
+    nearer_mask = difference_mm < -threshold_mm
+    nearer = float(nearer_mask.sum()) / max(n_both, 1)
+    shifted_mask = nearer_mask & (difference_mm > -1e3 * cfg.reuse_occluder_min_m)
+    shifted = float(shifted_mask.sum()) / max(n_both, 1)
     compared_fraction = n_both / n_layout
     revealed = revealed_fraction(reference_depth_mm, reference_layout_mask, depth_mm, cfg)
-    changed = _scene_changed(compared_fraction, farther, nearer, cfg) or (
+    check = ReuseCheck(n_both, compared_fraction, farther, nearer, shifted, revealed, False)
+    changed = _scene_changed(check, cfg) or (
         cfg.reuse_max_revealed_fraction > 0 and revealed > cfg.reuse_max_revealed_fraction
     )
-    return ReuseCheck(n_both, compared_fraction, farther, nearer, revealed, changed)
+    return replace(check, changed=changed)
 
 
-def _scene_changed(compared_fraction: float, farther: float, nearer: float, cfg: LayoutConfig) -> bool:
+def _scene_changed(check: ReuseCheck, cfg: LayoutConfig) -> bool:
     """The camera or the room changed (not only a revealed surface or the age limit): too little of
-    the layout left with depth, or too much of it farther or nearer."""
-    return (compared_fraction < cfg.reuse_min_compared_fraction
-            or farther > cfg.reuse_max_farther_fraction
-            or nearer > cfg.reuse_max_nearer_fraction)
+    the layout left with depth, too much of it farther or nearer, or a little nearer (turned)."""
+    return (check.compared_fraction < cfg.reuse_min_compared_fraction
+            or check.farther_fraction > cfg.reuse_max_farther_fraction
+            or check.nearer_fraction > cfg.reuse_max_nearer_fraction
+            or (cfg.reuse_max_shifted_fraction > 0 and check.shifted_fraction > cfg.reuse_max_shifted_fraction))
 
 
 def revealed_fraction(
@@ -460,9 +477,7 @@ def segment_layout(
         else:
             layout = model.predict(frame.depth_mm[None], frame.depth_intrinsics)[0]
             if cfg.reuse:
-                if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(
-                    check.compared_fraction, check.farther_fraction, check.nearer_fraction, cfg
-                ):
+                if reference is not None and check is not None and cfg.reuse_merge and not _scene_changed(check, cfg):
                     reference = _merged(reference, layout, frame.depth_mm, cfg)
                     layout = _without_occluders(reference, frame.depth_mm)
                 else:
