@@ -24,7 +24,8 @@ from stages.classify import (
     reference_point,
 )
 from stages.classify.core import (
-    _kernel_point, _numpy_point, clutter_surfaces, framed_margin_m, surfaces_holding_box, unknown_verdicts,
+    _kernel_point, _numpy_point, box_depth_area, clutter_surfaces, framed_margin_m, surfaces_holding_box,
+    unknown_verdicts,
 )
 from stages.classify.kernels import connects_in_front, framing, mask_pixels_in_windows
 from stages.classify.scenes import (
@@ -431,6 +432,24 @@ def test_a_dropout_through_a_frame_bar_does_not_let_the_region_out() -> None:
     assert frame_walk(gap, jump_steps=1.0, plug=True) == 1
     assert frame_walk(gap, jump_steps=1.0, plug=False) == 0  # out through the dropout, into the room
     assert frame_walk(framed_region(bottom_bar_m=2.0), jump_steps=1.0, plug=False) == 1
+
+
+def test_a_box_running_past_the_depth_view_beside_a_mirror_in_view_is_not_its_image() -> None:
+    # a free-standing mirror wholly in the depth camera's view, right of centre; a box that takes in
+    # the glass and runs on to the color image's right edge, past the depth camera's narrower view
+    # (a real person sitting out there): its seen part is the glass, closed in by the frame on every
+    # side, but an image in that mirror would lie inside the frame, and the frame is in view
+    scene = framed_mirror_scene(with_frame=True, hole_x_m=0.3, center_m=(1.0, 0.0))
+    assert verdicts_of(scene).verdict == ("reflected",)  # the image's own box
+    wide = scene.boxes.copy()
+    wide[0, 2] = scene.color_intrinsics.width
+    registration = registration_for(scene.depth_intrinsics, scene.color_intrinsics, scene.color_from_depth)
+    window = registration.depth_box(wide[0].astype(np.float64), 4.0)
+    seen = (window[1] - window[0]) * (window[3] - window[2]) / box_depth_area(wide[0], registration)
+    assert 0.5 < seen < CFG.framed_min_seen_closed_fraction
+    assert verdicts_of(dataclasses.replace(scene, boxes=wide)).verdict == ("real",)
+    unchecked = dataclasses.replace(CFG, framed_min_seen_closed_fraction=0.0)
+    assert verdicts_of(dataclasses.replace(scene, boxes=wide), unchecked).verdict == ("reflected",)
 
 
 NO_BORDER = dataclasses.replace(CFG, framed_picture_border=False)
@@ -1273,6 +1292,13 @@ def test_a_box_without_depth_where_a_real_persons_mirror_image_falls_is_that_ima
     shifted = scene.boxes.copy()
     shifted[reflection, [0, 2]] += scene.boxes[reflection, 2] - scene.boxes[reflection, 0]
     assert classify_frame(depth_mm, shifted, scene.planes, registration, CFG).verdict[reflection] == "unknown"
+    # nor a box reaching 0.6 of the image's height above it (IoU 1 / 1.6): a mirror keeps heights
+    # (not below: the real person's box runs past the picture's bottom, so the image's is unknown there)
+    taller = scene.boxes.copy()
+    taller[reflection, 1] -= 0.6 * (scene.boxes[reflection, 3] - scene.boxes[reflection, 1])
+    assert classify_frame(depth_mm, taller, scene.planes, registration, CFG).verdict[reflection] == "unknown"
+    unchecked = dataclasses.replace(CFG, mirror_image_max_overhang=float("inf"))
+    assert classify_frame(depth_mm, taller, scene.planes, registration, unchecked).verdict[reflection] == "reflected"
 
 
 def test_a_mirror_image_beyond_the_depth_cameras_view_at_the_color_images_side_is_reflected() -> None:

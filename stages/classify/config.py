@@ -199,6 +199,13 @@ class ClassifyConfig:
     looked past a real person's (claim_overlaps): that body closes a side like a frame's bar (session
     15: a person half hidden behind another at 505's bottom right corner, and a detector's second
     box of a real person in held-out 1212, each one real person flagged without this)."""
+    framed_min_seen_closed_fraction: float = 0.8
+    """Framed check: a box the depth camera sees less of than this (its depth window over its whole
+    area) runs on past the side of the depth camera's view; a region closed by the frame on every
+    side, reaching no border of the picture, is then not its image (an image in that mirror lies
+    inside the frame, and the frame is in view): a real person beyond the depth's view beside a
+    free-standing mirror, the box's seen part in the glass (seed 5757's h07, 0.74 seen). A region
+    that the picture's border closes (the mirror itself runs out of view) still judges. 0: off."""
     framed_beyond_range: bool = True
     """Framed check for a box judged real whose reference point rests on few pixels
     (min_support_fraction: a frame's bar inside the box) and whose depth window mostly returns no
@@ -308,6 +315,12 @@ class ClassifyConfig:
     """Mirror-image check: IoU of the image's predicted box with the unknown box. The prediction is
     rough (the person's box edges put at their point's depth; a box cut off by an occluder): 0.4
     flagged 808 96.2 % and 1313 95.9 % against 98.2 / 97.0 at 0.3, real people the same."""
+    mirror_image_max_overhang: float = 0.5
+    """Mirror-image check: the unknown box may reach above or below the image's predicted box by at
+    most this fraction of its height (a side the person's box is cut off on is the unknown box's
+    own). A mirror in an upright wall keeps heights, and its frame can cut an image short but not
+    make it taller than the person it shows; the prediction is rough (an occluder cuts the
+    person's box). float("inf"): off."""
     mirror_image_min_front_m: float = 0.3
     """Mirror-image check: the real person stands at least this far in front of the wall."""
     track: bool = True

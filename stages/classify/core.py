@@ -486,6 +486,14 @@ def _image_box(
     return image, (left_cut, top_cut, right_cut, bottom_cut)
 
 
+def _overhang(box: npt.NDArray[np.floating], image: list[float]) -> float:
+    """How far the box reaches above or below the predicted image box (x0, y0, x1, y1), as a fraction
+    of the image box's height. Only up and down: a mirror in an upright wall keeps heights, while the
+    image's sides depend on the body's depth and the border's clipping."""
+    height = max(image[3] - image[1], 1.0)
+    return max((image[1] - float(box[1])) / height, (float(box[3]) - image[3]) / height, 0.0)
+
+
 def _holds(box: npt.NDArray[np.floating], u: float, v: float, color: Intrinsics) -> bool:
     """Whether (u, v) lies in the box, a side of it on the image's border reaching past the border
     (the point may project outside the picture, where the box is cut off)."""
@@ -544,7 +552,7 @@ def mirror_images(
                     continue
                 sides = [float(box[k]) if cut[k] else predicted[k] for k in range(4)]
                 iou = float(box_iou(np.array(sides), boxes[i])[0, 0])
-                if iou >= cfg.mirror_image_min_iou:
+                if iou >= cfg.mirror_image_min_iou and _overhang(box, sides) <= cfg.mirror_image_max_overhang:
                     matches.append((iou, i, j, w, image, float(signed[w])))
     found: dict[int, MirrorImage] = {}
     used: set[tuple[int, int]] = set()
@@ -801,6 +809,7 @@ def framed_margin_m(
     min_pixels: int = 1,
     up: npt.NDArray[np.float64] | None = None,
     seen: bool = True,
+    partly_unseen: bool = False,
 ) -> float | None:
     """cfg.framed_check for one reference point: how far the frame stands in front of the person
     (its mean depth less that of the person's plane at its pixels; negative) when the region behind
@@ -811,7 +820,9 @@ def framed_margin_m(
     the plane of constant depth. A region under `min_pixels` (the person's own minimal support: a
     speck of a body cut out by nearer furniture) is no mirror. `seen`: the depth camera sees enough
     of the person's box (cfg.framed_min_seen_fraction) for two borders of the picture to close the
-    region (cfg.framed_picture_corner, cfg.framed_picture_opposite)."""
+    region (cfg.framed_picture_corner, cfg.framed_picture_opposite). `partly_unseen`: part of the
+    box lies beyond the depth camera's view (cfg.framed_min_seen_closed_fraction), so a region that
+    reaches no border of the picture, closed by the frame on every side, is not the box's image."""
     seed = _seed_pixel(point_m, registration)
     if seed is None:
         return None
@@ -823,7 +834,7 @@ def framed_margin_m(
         if length > 1e-6:
             normal = toward / length
             front[:4] = (*normal, -float(normal @ point_m))
-    return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels)
+    return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels, needs_border=partly_unseen)
 
 
 def _level_front(z_m: float, cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
@@ -854,12 +865,13 @@ def framed_beyond_range(
 def _framed(
     depth_mm: npt.NDArray[np.uint16], seed: tuple[int, int], seed_radius: int, z_m: float,
     front: npt.NDArray[np.float64], registration: Registration, cfg: ClassifyConfig, seen: bool,
-    min_pixels: int, min_with_depth_fraction: float = 0.0,
+    min_pixels: int, min_with_depth_fraction: float = 0.0, needs_border: bool = False,
 ) -> float | None:
     """The framing walk from `seed` (kernels.framing; z_m 0: from a pixel without depth, which then
     count towards min_pixels) and the closure of its region: how far the frame stands in front of
-    the person's plane `front`, or None when the region is open, under min_pixels, or returns depth
-    in under min_with_depth_fraction of its pixels."""
+    the person's plane `front`, or None when the region is open, under min_pixels, returns depth
+    in under min_with_depth_fraction of its pixels, or reaches no border of the picture although
+    `needs_border`."""
     max_pixels = max(1, int(cfg.framed_max_fraction * depth_mm.size))
     open_borders = 0b1101 if cfg.framed_picture_border else 0  # top, left, right (bits: top, bottom, left, right)
     if cfg.framed_picture_border and cfg.framed_picture_bottom:
@@ -872,7 +884,7 @@ def _framed(
         cfg.framed_picture_border and cfg.framed_picture_bottom and cfg.framed_picture_opposite and seen,
     )
     walked = pixels + (no_depth if z_m <= 0 or (cfg.framed_count_no_depth and seen) else 0)
-    if status != 1 or walked < min_pixels or pixels < min_with_depth_fraction * walked:
+    if status != 1 or walked < min_pixels or pixels < min_with_depth_fraction * walked or (needs_border and not edges):
         return None
     closed = sides == 0b1111 and border * 10 <= nearer
     if not closed and edges and edges & ~open_borders == 0:
@@ -1264,9 +1276,12 @@ def _judged(
                 # two borders of the picture may close the region only for a box the depth camera
                 # sees, whose depth is its own or was left it by an image (a second box of it): the
                 # body of a real person in front would close a side like a frame's bar
+                whole_area = box_depth_area(boxes[i], registration)
                 seen = (looked_past[i] < 0 or verdict[looked_past[i]] == "reflected") and (
-                    area >= cfg.framed_min_seen_fraction * box_depth_area(boxes[i], registration))
-                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen)
+                    area >= cfg.framed_min_seen_fraction * whole_area)
+                partly_unseen = area < cfg.framed_min_seen_closed_fraction * whole_area
+                frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen,
+                                                 partly_unseen)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
                 elif (cfg.framed_beyond_range and support[i] < min_pixels and window is not None
