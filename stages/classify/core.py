@@ -809,7 +809,7 @@ def framed_margin_m(
     min_pixels: int = 1,
     up: npt.NDArray[np.float64] | None = None,
     seen: bool = True,
-    partly_unseen: bool = False,
+    needs_border: bool = False,
 ) -> float | None:
     """cfg.framed_check for one reference point: how far the frame stands in front of the person
     (its mean depth less that of the person's plane at its pixels; negative) when the region behind
@@ -820,7 +820,7 @@ def framed_margin_m(
     the plane of constant depth. A region under `min_pixels` (the person's own minimal support: a
     speck of a body cut out by nearer furniture) is no mirror. `seen`: the depth camera sees enough
     of the person's box (cfg.framed_min_seen_fraction) for two borders of the picture to close the
-    region (cfg.framed_picture_corner, cfg.framed_picture_opposite). `partly_unseen`: part of the
+    region (cfg.framed_picture_corner, cfg.framed_picture_opposite). `needs_border`: part of the
     box lies beyond the depth camera's view (cfg.framed_min_seen_closed_fraction), so a region that
     reaches no border of the picture, closed by the frame on every side, is not the box's image."""
     seed = _seed_pixel(point_m, registration)
@@ -834,7 +834,7 @@ def framed_margin_m(
         if length > 1e-6:
             normal = toward / length
             front[:4] = (*normal, -float(normal @ point_m))
-    return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels, needs_border=partly_unseen)
+    return _framed(depth_mm, seed, 4, z, front, registration, cfg, seen, min_pixels, needs_border=needs_border)
 
 
 def _level_front(z_m: float, cfg: ClassifyConfig) -> npt.NDArray[np.float64]:
@@ -1281,7 +1281,7 @@ def _judged(
                     area >= cfg.framed_min_seen_fraction * whole_area)
                 partly_unseen = area < cfg.framed_min_seen_closed_fraction * whole_area
                 frame_margin_m = framed_margin_m(depth_mm, points[i], registration, cfg, min_pixels, up, seen,
-                                                 partly_unseen)
+                                                 needs_border=partly_unseen)
                 if frame_margin_m is not None:
                     verdict[i], margin_m[i], plane_index[i], deciding[i] = "reflected", frame_margin_m, -1, -1
                 elif (cfg.framed_beyond_range and support[i] < min_pixels and window is not None

@@ -316,8 +316,7 @@ def layout_changed(
     farther = float((difference_mm > threshold_mm).sum()) / max(n_both, 1)
     nearer_mask = difference_mm < -threshold_mm
     nearer = float(nearer_mask.sum()) / max(n_both, 1)
-    shifted_mask = nearer_mask & (difference_mm > -1e3 * cfg.reuse_occluder_min_m)
-    shifted = float(shifted_mask.sum()) / max(n_both, 1)
+    shifted = float((nearer_mask & (difference_mm > -1e3 * cfg.reuse_occluder_min_m)).sum()) / max(n_both, 1)
     compared_fraction = n_both / n_layout
     revealed = revealed_fraction(reference_depth_mm, reference_layout_mask, depth_mm, cfg)
     check = ReuseCheck(n_both, compared_fraction, farther, nearer, shifted, revealed, False)
