@@ -12,11 +12,11 @@ from stages.layout.stage import DEFAULT_WEIGHTS, LayoutModel
 ABLATION = DEFAULT_WEIGHTS.with_name("layout_single.pt")
 NO_TOPOLOGY = DEFAULT_WEIGHTS.with_name("layout_two_stage_notopo.pt")
 V1 = DEFAULT_WEIGHTS.with_name("layout_two_stage_v1.pt")  # session 6's shipped net: the scale-free inputs
-LONGER = DEFAULT_WEIGHTS.with_name("layout_two_stage_12k.pt")  # session 16: the shipped recipe, 12000 steps
+SHORTER = DEFAULT_WEIGHTS.with_name("layout_two_stage_6k.pt")  # session 7's shipped net: the same recipe, 6000 steps
 
 
 def test_shipped_weights_are_small_and_plain():
-    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY, V1, LONGER):
+    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY, V1, SHORTER):
         assert path.stat().st_size <= 5 * 1024 * 1024
         blob = torch.load(path, weights_only=True)  # plain values and tensors only
         assert blob["format"] == "mirage-layout-v1"

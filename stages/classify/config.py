@@ -24,9 +24,11 @@ class ClassifyConfig:
     margin_per_m2: float = 0.005
     """Growth of the margin with depth z (metres): margin = base + this * z**2, following the
     sensor's depth noise, which grows with the square of the depth."""
-    extent_tolerance_m: float = 0.25
+    extent_tolerance_m: float = 0.15
     """How far outside a plane's inlier rectangle the line of sight may cross it and still count
-    (segmentation and fitting shave a wall's edges)."""
+    (segmentation and fitting shave a wall's edges). 0.25 m for session 7's 6000-step layout net,
+    whose walls were shaved more; 0.15 m since its 12000-step successor (a real person just past a
+    side wall's end came within 0.25 m of the wall's fuller extent)."""
     walls_full_height: bool = True
     """Extent rule: a (near-)vertical "wall" plane's extent is its inliers' horizontal span at any
     height (walls stand floor to ceiling, and the wall around a big mirror may show only as a
