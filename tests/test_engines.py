@@ -137,7 +137,14 @@ def test_an_interrupt_before_renaming_keeps_what_an_earlier_run_completed(
     assert after == before
 
 
-def test_ctrl_c_keeps_finished_units_and_discards_the_partial_one(batch: Path, tmp_path: Path) -> None:
+def test_ctrl_c_keeps_finished_units_and_discards_the_partial_one(tmp_path: Path) -> None:
+    # Units long enough (40 frames each) that the five after the first cannot all finish between
+    # the first unit's manifest appearing and the signal landing (with 6-frame units they could).
+    batch = tmp_path / "in"
+    for household in ("h01", "h02", "h03"):
+        for seq in range(2):
+            write_recording(batch / household / f"{household}_{seq:02d}.mcap", frames=40,
+                            detection_counts=[i % 3 for i in range(40)])
     out = tmp_path / "interrupted"
     command = [sys.executable, "-m", "pipeline", "run", str(batch), "--out", str(out), "--no-layout",
                "--no-progress", "--rerun", "save"]
@@ -146,6 +153,7 @@ def test_ctrl_c_keeps_finished_units_and_discards_the_partial_one(batch: Path, t
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not list((out / "manifest").rglob("*.json")):
         time.sleep(0.05)  # until the first unit is complete
+    assert process.poll() is None, "the run ended before it could be interrupted"
     process.send_signal(signal.SIGINT)
     assert process.wait(timeout=60) != 0
     assert not list(out.rglob("*.tmp"))  # the partial unit left nothing behind
