@@ -20,11 +20,15 @@ def metrics(persons: int, detections: int, true_positives: int, reflections: int
             real: int, real_flagged: int) -> dict[str, Any]:
     """A metrics.json as `pipeline eval` writes it, reduced to the fields pooled."""
     evaluation = {"detections@0.5": float(detections), "precision@0.5": true_positives / detections}
-    headline = {"reflections": reflections, "reflections_flagged": flagged / reflections,
-                "real": real, "real_flagged": real_flagged / real}
+    duplicates = real // 10  # a detector's second box of a real person counts as one of the real people
+    counts = {"reflection": {"real": reflections - flagged, "reflected": flagged, "unknown": 0},
+              "real": {"real": real - duplicates - real_flagged, "reflected": real_flagged, "unknown": 0},
+              "duplicate": {"real": duplicates, "reflected": 0, "unknown": 0},
+              "ignored": {"real": 0, "reflected": 0, "unknown": 0},
+              "background": {"real": 0, "reflected": 0, "unknown": 0}}
     return {"inputs": {"persons_counted": persons},
             "overall": {name: dict(evaluation) for name in pool_eval.EVALUATIONS},
-            "confusion": {column: {"headline": dict(headline)} for column in pool_eval.VERDICT_COLUMNS}}
+            "confusion": {column: {"counts": counts} for column in pool_eval.VERDICT_COLUMNS}}
 
 
 def test_pooled_rates_come_from_summed_counts():

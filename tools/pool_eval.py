@@ -5,7 +5,7 @@
 Per evaluation (detector alone, + filter, + paper's rule, oracle): precision and recall at score 0.5
 from the summed true positives, detections and persons counted; per verdict column (`verdict`,
 `verdict_infinite`): the share of detections of reflections flagged and of real people wrongly
-flagged, from the summed counts. The same figures `pipeline eval` prints for one set, over the union
+flagged, from the summed truth x verdict counts. The same figures `pipeline eval` prints for one set, over the union
 of the sets' households (each set's households are distinct recordings).
 """
 
@@ -34,11 +34,12 @@ def pool(metrics: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
                      "recall@0.5": true_positives / persons if persons else float("nan"),
                      "detections@0.5": float(detections)}
     for column in VERDICT_COLUMNS:
-        heads = [m["confusion"][column]["headline"] for m in metrics]
-        reflections = sum(h["reflections"] for h in heads)
-        real = sum(h["real"] for h in heads)
-        flagged = sum(round(h["reflections_flagged"] * h["reflections"]) for h in heads)
-        real_flagged = sum(round(h["real_flagged"] * h["real"]) for h in heads)
+        # the truth x verdict counts (eval.report._confusion); real people: truth real or duplicate
+        tables = [m["confusion"][column]["counts"] for m in metrics]
+        reflections = sum(sum(t["reflection"].values()) for t in tables)
+        real = sum(sum(t["real"].values()) + sum(t["duplicate"].values()) for t in tables)
+        flagged = sum(t["reflection"]["reflected"] for t in tables)
+        real_flagged = sum(t["real"]["reflected"] + t["duplicate"]["reflected"] for t in tables)
         out[column] = {"reflections": float(reflections), "reflections_flagged": flagged / reflections,
                        "real": float(real), "real_flagged": real_flagged / real}
     return out
