@@ -4,8 +4,9 @@
 
 Times `LayoutModel.predict` on real-looking depth (box rooms rendered here, Kinect v2 512x424),
 end to end: features (pooling, normals), stage one and stage two, the bilinear upsampling of
-the three heat maps to 424x512 and the ceiling-crease refinement; then the same without the
-upsampling, the net alone, the features alone, the crease alone, and the reuse check of
+the three heat maps to 424x512, the ceiling-crease refinement and the ceiling-facing check; then the
+same without the upsampling, the net alone, the features alone, the crease alone, the facing check
+alone, and the reuse check of
 `segment_layout` on a still camera. Prints wall-clock medians and 90th percentiles
 and the process's CPU time per call (on a shared machine the wall time includes waiting for a
 core; the CPU time is the work one core does), with the load average at the start.
@@ -28,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from recordings.frame import Frame, Intrinsics, Transform  # noqa: E402
 from stages.layout.boxroom import random_room, render  # noqa: E402
 from stages.layout.crease import refine_ceiling_crease  # noqa: E402
+from stages.layout.facing import relabel_upright_ceiling  # noqa: E402
 from stages.layout.features import batch_features  # noqa: E402
 from stages.layout.stage import LayoutConfig, LayoutModel, segment_layout  # noqa: E402
 
@@ -100,6 +102,8 @@ def main() -> int:
     heatmaps = model.predict(depths[:1], intrinsics)[0]  # refined once: the repeats find nothing to move
     report("ceiling crease alone (the same work)", timed(lambda: refine_ceiling_crease(heatmaps, depths[0]), count),
            CPU_MS[-1])
+    report("ceiling facing alone (the same work)",
+           timed(lambda: relabel_upright_ceiling(heatmaps, depths[0], intrinsics), count), CPU_MS[-1])
     frame = Frame("bench", "bench", 0, 0, 0, depths[0], None, intrinsics, Intrinsics.kinect2_color(), Transform.identity())
     frames = [frame] * (count + 1)
     out = list(segment_layout(frames, model, LayoutConfig(threads=args.threads)))

@@ -1,7 +1,7 @@
 """Layout accuracy: IoU of wall, floor and ceiling on held-out synthetic households and real NYU frames.
 
     python tools/eval_layout.py --households DIR [--weights A.pt B.pt ...] [--nyu] [--images docs/]
-                                [--no-crease]
+                                [--no-crease] [--no-facing]
 
 - Households: every `<recording>.layout.parquet` under DIR (the synthetic living-lab's truth, written
   by `python -m pipeline synth`), with the depth of the same frame read from `<recording>.mcap`.
@@ -15,8 +15,9 @@
 - --images DIR: prediction images (depth | truth | prediction) for NYU, the real Kinect v2 ESANet
   frame (no labels) and a few household frames.
 
-The layout stage's ceiling-crease refinement (stages/layout/crease.py) is on, as in the pipe;
---no-crease scores the nets' heat maps as they are.
+The layout stage's ceiling-crease refinement (stages/layout/crease.py) and its check that a ceiling
+faces down (stages/layout/facing.py) are on, as in the pipe; --no-crease and --no-facing leave each
+out (both: the nets' heat maps as they are).
 
 Prints one table per weights file and writes --json if given.
 """
@@ -39,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 from recordings.frame import Intrinsics, labels_from_heatmaps  # noqa: E402
 from recordings.reader import DecodeConfig, RecordingReport, read_frames  # noqa: E402
 from stages.layout.crease import CreaseConfig  # noqa: E402
+from stages.layout.facing import FacingConfig  # noqa: E402
 from stages.layout.stage import LayoutConfig, LayoutModel, segment_layout  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "data" / "real"
@@ -132,14 +134,16 @@ def main() -> int:
                         help="also run the stage with reuse over every frame of each household recording: "
                              "reuse rate, and IoU of the (possibly reused) layouts on the truth frames")
     parser.add_argument("--no-crease", action="store_true", help="without the ceiling-crease refinement")
+    parser.add_argument("--no-facing", action="store_true", help="without the check that a ceiling faces down")
     args = parser.parse_args()
 
     crease = None if args.no_crease else CreaseConfig()
-    models = {str(w) if w else "shipped": LayoutModel.load(w, crease=crease) for w in args.weights}
+    facing = None if args.no_facing else FacingConfig()
+    models = {str(w) if w else "shipped": LayoutModel.load(w, crease=crease, facing=facing) for w in args.weights}
     results: dict[str, dict[str, object]] = {name: {} for name in models}
     image_model_name = str(args.image_weights) if args.image_weights else next(iter(models))
     if args.image_weights and image_model_name not in models:
-        models[image_model_name] = LayoutModel.load(args.image_weights, crease=crease)
+        models[image_model_name] = LayoutModel.load(args.image_weights, crease=crease, facing=facing)
     if args.images:
         args.images.mkdir(parents=True, exist_ok=True)
 

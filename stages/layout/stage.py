@@ -42,6 +42,7 @@ import torch.nn.functional as F
 
 from recordings.frame import Frame, Intrinsics, labels_from_heatmaps
 from stages.layout.crease import CreaseConfig, refine_ceiling_crease
+from stages.layout.facing import FacingConfig, relabel_upright_ceiling
 from stages.layout.features import batch_features, working_shape
 from stages.layout.model import NetConfig, build_net, fuse_for_inference
 
@@ -111,6 +112,8 @@ class LayoutConfig:
     """Re-segment at least every this many frames (10 s at 30 fps)."""
     ceiling_crease: bool = True
     """Move the net's ceiling/wall boundary onto the crease that depth shows (crease.py)."""
+    ceiling_facing: bool = True
+    """Relabel wall the ceiling whose depth is an upright surface, e.g. a lintel's face (facing.py)."""
 
 
 class LayoutModel:
@@ -125,8 +128,10 @@ class LayoutModel:
         info: dict[str, object] | None = None,
         freeze_after: int = 3,
         crease: CreaseConfig | None = CreaseConfig(),
+        facing: FacingConfig | None = FacingConfig(),
     ) -> None:
-        """`crease`: the ceiling-crease refinement of the heat maps (None = the net's maps as they are)."""
+        """`crease`: the ceiling-crease refinement of the heat maps, `facing` the check that a ceiling
+        faces down, run after it (None = without it; both None = the net's maps as they are)."""
         if device == "cuda" and not torch.cuda.is_available():
             raise RuntimeError("layout device 'cuda' was asked for but torch sees no CUDA device")
         if threads is not None:
@@ -135,6 +140,7 @@ class LayoutModel:
         self.device = torch.device(device)
         self.info = info or {}
         self.crease = crease
+        self.facing = facing
         self.net = fuse_for_inference(net.eval()).to(self.device)
         if self.device.type == "cpu":
             # channels_last is the fast path of oneDNN's small convs (about 2x here).
@@ -151,7 +157,7 @@ class LayoutModel:
     @staticmethod
     def load(
         path: str | Path | None = None, device: Device = "cpu", threads: int | None = 1, freeze_after: int = 3,
-        crease: CreaseConfig | None = CreaseConfig(),
+        crease: CreaseConfig | None = CreaseConfig(), facing: FacingConfig | None = FacingConfig(),
     ) -> LayoutModel:
         """Weights written by `save_weights` (train-layout); None = the shipped two-stage ones."""
         path = Path(path) if path is not None else DEFAULT_WEIGHTS
@@ -163,12 +169,14 @@ class LayoutModel:
         net_config = NetConfig.from_dict(blob["config"])
         net = build_net(net_config)
         net.load_state_dict(blob["state_dict"])
-        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})), freeze_after, crease)
+        return LayoutModel(net, net_config, device, threads, dict(blob.get("info", {})), freeze_after, crease,
+                           facing)
 
     @staticmethod
     def from_config(cfg: LayoutConfig) -> LayoutModel:
         model = LayoutModel.load(cfg.weights, cfg.device, cfg.threads, freeze_after=1,
-                                 crease=CreaseConfig() if cfg.ceiling_crease else None)
+                                 crease=CreaseConfig() if cfg.ceiling_crease else None,
+                                 facing=FacingConfig() if cfg.ceiling_facing else None)
         depth = Intrinsics.kinect2_depth()
         model.predict(np.zeros((1, depth.height, depth.width), np.uint16), depth)  # traces the net now
         return model
@@ -247,9 +255,11 @@ class LayoutModel:
                 out[first : first + len(probability)] = (
                     upsampled[..., :height, :width].float().cpu().numpy()
                 )
-        if self.crease is not None:
-            for i in range(count):
+        for i in range(count):
+            if self.crease is not None:
                 refine_ceiling_crease(out[i], depth_mm[i], self.crease)
+            if self.facing is not None:
+                relabel_upright_ceiling(out[i], depth_mm[i], intrinsics, self.facing)
         return out
 
     def labels(
