@@ -124,6 +124,8 @@ def _relabel(heatmaps: npt.NDArray[np.float32], depth_mm: npt.NDArray[np.uint16]
              run_start: npt.NDArray[np.int64], run_end: npt.NDArray[np.int64], block_px: int, seed_rows: int,
              min_samples: int, max_seed_rms: float, inlier_tolerance: float, max_cos_up: float,
              threshold: np.float32) -> int:
+    """Per block of columns: the plane of the runs' first `seed_rows` rows; where it is one plane and
+    upright, the runs' pixels on it swapped to wall. Returns how many pixels changed."""
     height, width = depth_mm.shape
     capacity = block_px * height
     u = np.empty(capacity)
