@@ -28,6 +28,15 @@ def depth_image(index: int) -> np.ndarray:
     return depth
 
 
+def heatmaps_of(labels: np.ndarray) -> np.ndarray:
+    """Confident layout heat maps (wall, floor, ceiling) that give `labels` back (other: every map low)."""
+    heat = np.full((3, *labels.shape), 0.05, np.float32)
+    for channel in range(3):
+        heat[channel][labels == channel + 1] = 0.9
+    heat[:, labels == 0] = 0.1
+    return heat
+
+
 def color_image(index: int, size: tuple[int, int] = (96, 64)) -> np.ndarray:
     width, height = size
     image = np.zeros((height, width, 3), np.uint8)

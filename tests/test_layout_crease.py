@@ -8,6 +8,7 @@ import pytest
 from recordings.frame import LABEL_CEILING, LABEL_WALL, Intrinsics, labels_from_heatmaps
 from stages.layout.boxroom import Box, Room, render
 from stages.layout.crease import CreaseConfig, refine_ceiling_crease
+from tests.conftest import heatmaps_of
 
 K = Intrinsics.kinect2_depth()
 
@@ -19,15 +20,6 @@ def small_room() -> tuple[np.ndarray, np.ndarray]:
     room = Room((4.0, 3.5, 2.5), (), camera_from_room, np.array([2.0, 0.3, 1.6]))
     depth_mm, labels, _ = render(room, K, np.random.default_rng(3))
     return depth_mm, labels
-
-
-def heatmaps_of(labels: np.ndarray) -> np.ndarray:
-    """Confident heat maps that give `labels` back (other: every map low)."""
-    heat = np.full((3, *labels.shape), 0.05, np.float32)
-    for channel in range(3):
-        heat[channel][labels == channel + 1] = 0.9
-    heat[:, labels == 0] = 0.1
-    return heat
 
 
 def with_ceiling_edge_moved(labels: np.ndarray, rows: int) -> np.ndarray:

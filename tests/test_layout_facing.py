@@ -8,6 +8,7 @@ import pytest
 from recordings.frame import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, Intrinsics, labels_from_heatmaps
 from stages.layout.boxroom import Room, render
 from stages.layout.facing import FacingConfig, relabel_upright_ceiling
+from tests.conftest import heatmaps_of
 
 K = Intrinsics.kinect2_depth()
 
@@ -20,15 +21,6 @@ def room_seen_pitched(pitch_deg: float, seed: int = 5) -> tuple[np.ndarray, np.n
     room = Room((4.0, 3.5, 2.5), (), np.array([right, down, forward]), np.array([2.0, 0.3, 1.6]))
     depth_mm, labels, _ = render(room, K, np.random.default_rng(seed))
     return depth_mm, labels
-
-
-def heatmaps_of(labels: np.ndarray) -> np.ndarray:
-    """Confident heat maps that give `labels` back (other: every map low)."""
-    heat = np.full((3, *labels.shape), 0.05, np.float32)
-    for channel in range(3):
-        heat[channel][labels == channel + 1] = 0.9
-    heat[:, labels == 0] = 0.1
-    return heat
 
 
 def test_a_wall_band_at_the_top_called_ceiling_becomes_wall_again() -> None:
