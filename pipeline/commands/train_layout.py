@@ -55,6 +55,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--val-every", type=int, default=_DEFAULTS.val_every, help="default %(default)s")
     p.add_argument("--max-minutes", type=float, default=_DEFAULTS.max_minutes, help="default %(default)s")
     p.add_argument("--tilt-deg", type=float, default=AugmentConfig().tilt_deg, help="default %(default)s")
+    p.add_argument("--flip", type=float, default=AugmentConfig().flip_probability, metavar="P",
+                   help="chance that a sample is mirrored left to right (default %(default)s)")
     p.add_argument("--no-augment", action="store_true", help="train without augmentation")
     p.add_argument("--intrinsics", default=None, metavar="fx,fy,cx,cy",
                    help="the shards' depth camera (default: Kinect v2 nominal)")
@@ -85,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:
         print("train-layout: --widths must be integers and --intrinsics four numbers", file=sys.stderr)
         return 2
-    augment = AugmentConfig(tilt_deg=args.tilt_deg)
+    augment = AugmentConfig(tilt_deg=args.tilt_deg, flip_probability=args.flip)
     if args.no_augment:
         augment = AugmentConfig(tilt_deg=0, range_scale=(1.0, 1.0), max_range_mm=(1e9, 1e9),
                                 noise_gain=(0.0, 0.0), holes=0, dropout=0.0)

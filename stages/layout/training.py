@@ -14,7 +14,9 @@ on those cells, 16x cheaper than on pixels, per sample:
   beyond a sensor range drawn per sample dropped;
 - noise: extra Gaussian noise growing with z squared, like the sensor's (divided by the square root
   of the cell's valid pixels, as it is for a mean);
-- holes: random elliptic blobs with no depth, and pixels dropped at random (fewer valid per cell).
+- holes: random elliptic blobs with no depth, and pixels dropped at random (fewer valid per cell);
+- mirror (off unless `flip_probability` > 0): the cells flipped left to right, with the camera's
+  principal point mirrored (cx -> W - 1 - cx) for the features, the view of the mirrored room.
 
 Training runs a fixed number of steps (so a seed gives the same weights); `max_minutes` only guards.
 """
@@ -60,6 +62,9 @@ class AugmentConfig:
     """Up to this many elliptic holes per sample."""
     dropout: float = 0.04
     """Up to this fraction of pixels dropped at random."""
+    flip_probability: float = 0.0
+    """Chance that a sample is mirrored left to right (0: never, and nothing is drawn for it, so a
+    seed gives the weights it gave before the option existed)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,6 +203,19 @@ def augment(sample: Sample, rng: np.random.Generator, cfg: AugmentConfig, cells:
     return Sample(np.maximum(z, 0).astype(np.float32), valid, sample.targets)
 
 
+def mirrored(sample: Sample) -> Sample:
+    """The sample flipped left to right: what a camera sees of the mirrored room (its features need
+    the mirrored principal point, `mirrored_intrinsics`)."""
+    return Sample(np.ascontiguousarray(sample.z_m[:, ::-1]), np.ascontiguousarray(sample.valid[:, ::-1]),
+                  np.ascontiguousarray(sample.targets[:, :, ::-1]))
+
+
+def mirrored_intrinsics(intrinsics: Intrinsics) -> Intrinsics:
+    """The camera of a left-right flipped image: cx -> width - 1 - cx."""
+    return Intrinsics(intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy,
+                      intrinsics.width - 1 - intrinsics.cx, intrinsics.cy)
+
+
 def prepare(
     depth_mm: npt.NDArray[np.uint16], labels: npt.NDArray[np.uint8], intrinsics: Intrinsics, downsample: int
 ) -> Sample:
@@ -281,12 +299,14 @@ def train_layout(cfg: TrainConfig, progress: bool = True) -> dict[str, object]:
     def batch_of(indices: npt.NDArray[np.int64], augmented: bool) -> tuple[torch.Tensor, torch.Tensor]:
         features, targets = [], []
         for index in indices:
-            sample = samples[index]
+            sample, camera = samples[index], intrinsics
             if augmented:
                 sample = augment(sample, rng, cfg.augment, cells)
+                if cfg.augment.flip_probability > 0 and rng.random() < cfg.augment.flip_probability:
+                    sample, camera = mirrored(sample), mirrored_intrinsics(intrinsics)
             # The features of the augmented cells: v2's plane offset follows the tilt (unchanged:
             # it does not depend on the orientation), the range scaling (scaled with it) and the noise.
-            features.append(pooled_features(sample.z_m, sample.valid, intrinsics, downsample, net_config.features))
+            features.append(pooled_features(sample.z_m, sample.valid, camera, downsample, net_config.features))
             targets.append(sample.targets)
         return torch.from_numpy(np.stack(features)), torch.from_numpy(np.stack(targets))
 
