@@ -17,8 +17,8 @@ from stages.layout.training import (
     TrainConfig,
     _rotation,
     augment,
-    mirrored,
-    mirrored_intrinsics,
+    flipped,
+    flipped_intrinsics,
     prepare,
     soft_targets,
     tilt,
@@ -84,7 +84,7 @@ def test_range_and_noise_augmentation_by_hand():
     assert np.std(noisy.z_m) * 1000 == pytest.approx(6.75, rel=0.1)
 
 
-def test_a_mirrored_sample_gives_the_mirrored_features():
+def test_a_flipped_sample_gives_the_flipped_features():
     """Flipping the cells left to right, with the principal point mirrored, is the view of the
     mirrored room: every feature is the mirror image of the original's, the normal's x negated."""
     rng = np.random.default_rng(2)
@@ -92,17 +92,17 @@ def test_a_mirrored_sample_gives_the_mirrored_features():
                                       np.array([[1.0, 0.0, 0.0], [0.0, -0.3, -0.954], [0.0, 0.954, -0.3]]),
                                       np.array([1.3, 0.4, 1.7])), K, rng)
     sample = prepare(depth_mm, labels, K, 4)
-    flipped = mirrored(sample)
-    np.testing.assert_array_equal(flipped.targets, sample.targets[:, :, ::-1])
+    flipped_sample = flipped(sample)
+    np.testing.assert_array_equal(flipped_sample.targets, sample.targets[:, :, ::-1])
     names = feature_channels("v2")
     original = pooled_features(sample.z_m, sample.valid, K, 4, "v2")
-    mirror = pooled_features(flipped.z_m, flipped.valid, mirrored_intrinsics(K), 4, "v2")
+    flipped_features = pooled_features(flipped_sample.z_m, flipped_sample.valid, flipped_intrinsics(K), 4, "v2")
     expected = original[:, :, ::-1].copy()
     expected[names.index("normal_x")] *= -1
     for index, name in enumerate(names):
         # the relative log depth's median is taken over every other cell, which the flip shifts by one
         atol = 0.02 if name == "log_depth_rel" else 1e-4
-        np.testing.assert_allclose(mirror[index], expected[index], atol=atol, err_msg=name)
+        np.testing.assert_allclose(flipped_features[index], expected[index], atol=atol, err_msg=name)
 
 
 def test_soft_targets_are_cell_fractions():

@@ -56,7 +56,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--max-minutes", type=float, default=_DEFAULTS.max_minutes, help="default %(default)s")
     p.add_argument("--tilt-deg", type=float, default=AugmentConfig().tilt_deg, help="default %(default)s")
     p.add_argument("--flip", type=float, default=AugmentConfig().flip_probability, metavar="P",
-                   help="chance that a sample is mirrored left to right (default %(default)s)")
+                   help="chance that a sample is flipped left to right (default %(default)s)")
     p.add_argument("--no-augment", action="store_true", help="train without augmentation")
     p.add_argument("--intrinsics", default=None, metavar="fx,fy,cx,cy",
                    help="the shards' depth camera (default: Kinect v2 nominal)")

@@ -15,8 +15,8 @@ on those cells, 16x cheaper than on pixels, per sample:
 - noise: extra Gaussian noise growing with z squared, like the sensor's (divided by the square root
   of the cell's valid pixels, as it is for a mean);
 - holes: random elliptic blobs with no depth, and pixels dropped at random (fewer valid per cell);
-- mirror (off unless `flip_probability` > 0): the cells flipped left to right, with the camera's
-  principal point mirrored (cx -> W - 1 - cx) for the features, the view of the mirrored room.
+- flip (off unless `flip_probability` > 0): the cells flipped left to right, with the camera's
+  principal point flipped (cx -> W - 1 - cx) for the features: the view of the room mirrored.
 
 Training runs a fixed number of steps (so a seed gives the same weights); `max_minutes` only guards.
 """
@@ -63,7 +63,7 @@ class AugmentConfig:
     dropout: float = 0.04
     """Up to this fraction of pixels dropped at random."""
     flip_probability: float = 0.0
-    """Chance that a sample is mirrored left to right (0: never, and nothing is drawn for it, so a
+    """Chance that a sample is flipped left to right (0: never, and nothing is drawn for it, so a
     seed gives the weights it gave before the option existed)."""
 
 
@@ -203,14 +203,14 @@ def augment(sample: Sample, rng: np.random.Generator, cfg: AugmentConfig, cells:
     return Sample(np.maximum(z, 0).astype(np.float32), valid, sample.targets)
 
 
-def mirrored(sample: Sample) -> Sample:
+def flipped(sample: Sample) -> Sample:
     """The sample flipped left to right: what a camera sees of the mirrored room (its features need
-    the mirrored principal point, `mirrored_intrinsics`)."""
+    the flipped principal point, `flipped_intrinsics`)."""
     return Sample(np.ascontiguousarray(sample.z_m[:, ::-1]), np.ascontiguousarray(sample.valid[:, ::-1]),
                   np.ascontiguousarray(sample.targets[:, :, ::-1]))
 
 
-def mirrored_intrinsics(intrinsics: Intrinsics) -> Intrinsics:
+def flipped_intrinsics(intrinsics: Intrinsics) -> Intrinsics:
     """The camera of a left-right flipped image: cx -> width - 1 - cx."""
     return Intrinsics(intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy,
                       intrinsics.width - 1 - intrinsics.cx, intrinsics.cy)
@@ -303,7 +303,7 @@ def train_layout(cfg: TrainConfig, progress: bool = True) -> dict[str, object]:
             if augmented:
                 sample = augment(sample, rng, cfg.augment, cells)
                 if cfg.augment.flip_probability > 0 and rng.random() < cfg.augment.flip_probability:
-                    sample, camera = mirrored(sample), mirrored_intrinsics(intrinsics)
+                    sample, camera = flipped(sample), flipped_intrinsics(intrinsics)
             # The features of the augmented cells: v2's plane offset follows the tilt (unchanged:
             # it does not depend on the orientation), the range scaling (scaled with it) and the noise.
             features.append(pooled_features(sample.z_m, sample.valid, camera, downsample, net_config.features))
