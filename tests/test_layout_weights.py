@@ -14,10 +14,11 @@ NO_TOPOLOGY = DEFAULT_WEIGHTS.with_name("layout_two_stage_notopo.pt")
 V1 = DEFAULT_WEIGHTS.with_name("layout_two_stage_v1.pt")  # session 6's shipped net: the scale-free inputs
 SHORTER = DEFAULT_WEIGHTS.with_name("layout_two_stage_6k.pt")  # session 7's shipped net: the same recipe, 6000 steps
 MORE_DATA = DEFAULT_WEIGHTS.with_name("layout_two_stage_20k.pt")  # session 18: 20000 steps on 3072 scenes, not the default
+FLIPPED = DEFAULT_WEIGHTS.with_name("layout_two_stage_flip.pt")  # session 19: the recipe with --flip 0.5, not the default
 
 
 def test_shipped_weights_are_small_and_plain():
-    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY, V1, SHORTER, MORE_DATA):
+    for path in (DEFAULT_WEIGHTS, ABLATION, NO_TOPOLOGY, V1, SHORTER, MORE_DATA, FLIPPED):
         assert path.stat().st_size <= 5 * 1024 * 1024
         blob = torch.load(path, weights_only=True)  # plain values and tensors only
         assert blob["format"] == "mirage-layout-v1"
